@@ -1,0 +1,22 @@
+"""vs-formation-env: virtual-structure formation control of unicycle robots among obstacles.
+
+The controller of Chen et al., "A Novel Virtual-Structure Formation Control
+Design for Mobile Robots with Obstacle Avoidance", Appl. Sci. 2020, 10(17),
+5807, as a batched simulator, PettingZoo/Gymnasium environments and a scripted
+baseline policy.
+"""
+
+from .config import Obstacle, Scenario
+from .controllers import C1Gains, C1Policy, C2Gains, C2Policy
+from .metrics import METRIC_NAMES, EpisodeMetrics
+from .rollout import rollout
+from .scenarios import SCENARIOS, get_scenario, random_field, random_field_sampler
+from .sim import FormationSim, StepRecord
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "C1Gains", "C1Policy", "C2Gains", "C2Policy", "EpisodeMetrics", "FormationSim", "METRIC_NAMES",
+    "Obstacle", "SCENARIOS", "Scenario", "StepRecord", "get_scenario", "random_field",
+    "random_field_sampler", "rollout", "__version__",
+]

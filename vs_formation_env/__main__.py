@@ -1,0 +1,41 @@
+"""``python -m vs_formation_env``: run a scripted controller on a scenario and print its metrics.
+
+    python -m vs_formation_env                          # C1 on paper_set1
+    python -m vs_formation_env --scenario paper_set2 --policy c2 --law P1
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from . import C1Policy, C2Policy, FormationSim, get_scenario, rollout
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m vs_formation_env", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper_set1", help="scenario name or .toml file (default paper_set1)")
+    ap.add_argument("--policy", default="c1", choices=("c1", "c2"), help="scripted controller (default c1)")
+    ap.add_argument("--law", choices=("time", "P1", "P2"), help="override the scenario's path-parameter law")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    try:
+        sc = get_scenario(args.scenario, **({"path_law": args.law} if args.law else {}))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    policy = C1Policy() if args.policy == "c1" else C2Policy()
+    t0 = time.perf_counter()
+    (metrics,), _ = rollout(FormationSim(sc), policy, seed=args.seed)
+    wall = time.perf_counter() - t0
+    print(f"{args.policy} on {sc.name} (law {sc.path_law}, {sc.n_robots} robots, "
+          f"{len(sc.obstacles)} obstacles, dt = {sc.dt} s): {wall:.1f} s wall-clock")
+    for key, value in metrics.items():
+        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+        print(f"  {key:<22} {shown}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

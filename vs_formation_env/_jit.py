@@ -1,0 +1,54 @@
+"""The one place the numba compilation options are chosen.
+
+Every kernel of the package is compiled with :func:`jit` (serial) or
+:func:`jit_parallel` (``prange`` over the batch axis). Both come from the same
+Python source, so a kernel has a single implementation whatever the batch size.
+
+Options, and why:
+
+* ``cache=True``: compiled code is kept under ``__pycache__`` so only the first
+  import on a machine pays the compile time.
+* ``error_model="numpy"``: a float division by zero yields inf/nan instead of
+  raising; every such place is guarded explicitly in the maths.
+* no ``fastmath``: results must be bit-identical between a batch of B and B
+  batches of one, and across processes. Fast-math reassociation would break it.
+"""
+
+from __future__ import annotations
+
+import types
+
+import numba
+
+_OPTIONS = dict(cache=True, nogil=True, error_model="numpy")
+
+
+def jit(fn):
+    """Compile ``fn`` as a serial nopython kernel (helpers and small batches)."""
+    return numba.njit(**_OPTIONS)(fn)
+
+
+def jit_parallel(fn):
+    """Compile ``fn`` twice: serial, and parallel over its ``prange`` loops.
+
+    Returns the serial version with the parallel one attached as ``.parallel``;
+    :func:`pick` chooses between them by batch size.
+    """
+    serial = numba.njit(**_OPTIONS)(fn)
+    # numba's disk cache is keyed by the function's qualified name and ignores the
+    # ``parallel`` flag: the twin needs a name of its own or it loads the serial build.
+    twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel",
+                              fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = fn.__qualname__ + "_parallel"
+    twin.__module__ = fn.__module__
+    serial.parallel = numba.njit(parallel=True, **_OPTIONS)(twin)
+    return serial
+
+
+#: Batches at least this large use the parallel variant of a kernel.
+PARALLEL_MIN_BATCH = 64
+
+
+def pick(kernel, batch: int):
+    """The serial or parallel variant of a :func:`jit_parallel` kernel."""
+    return kernel.parallel if batch >= PARALLEL_MIN_BATCH else kernel

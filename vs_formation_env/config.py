@@ -1,0 +1,275 @@
+"""Frozen, validated configuration: obstacles and the scenario (a task, as data).
+
+A :class:`Scenario` is everything that defines a formation task: the centre
+path, the formation offsets, the obstacles, the path-parameter law, the robot
+limits and the simulation options. It is flat so any field can be overridden
+by keyword (``scenario.replace(dt=0.05, path_law="P1")``). Validation lives
+here, in one place: a bad value raises ``ValueError`` naming the field and what
+is allowed, and no half-built object exists.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from .paths import Path, make_path
+
+PATH_LAWS = ("time", "P1", "P2")
+LAW_FORMS = ("normalised", "literal")
+COLLISION_MODELS = ("paper", "body")
+
+
+def check_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,
+                 low_open: bool = False, high_open: bool = False) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` and the allowed range."""
+    lo_b = "(" if low_open else "["
+    hi_b = ")" if high_open else "]"
+    allowed = f"{lo_b}{'-inf' if low is None else low}, {'inf' if high is None else high}{hi_b}"
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number in {allowed}, got {value!r}")
+    v = float(value)
+    ok = math.isfinite(v)
+    if ok and low is not None:
+        ok = v > low if low_open else v >= low
+    if ok and high is not None:
+        ok = v < high if high_open else v <= high
+    if not ok:
+        raise ValueError(f"{name} must be a finite number in {allowed}, got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, *, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low or (
+            high is not None and value > high):
+        allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{name} must be an integer {allowed}, got {value!r}")
+    return int(value)
+
+
+def check_choice(name: str, value: Any, choices: tuple) -> Any:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+    return value
+
+
+def reject_unknown(where: str, given: Mapping, allowed) -> None:
+    unknown = sorted(set(given) - set(allowed))
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; valid keys: {', '.join(sorted(allowed))}")
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A round static obstacle (eq. 5).
+
+    :param x: centre x, m.
+    :param y: centre y, m.
+    :param r: singular radius ``r`` (Gamma is infinite at ``d = r``), m, > 0.
+    :param R: detection radius ``R > r`` (Gamma = 0 beyond it), m.
+    """
+
+    x: float
+    y: float
+    r: float
+    R: float
+
+    def __post_init__(self):
+        for name in ("x", "y"):
+            object.__setattr__(self, name, check_number(f"obstacle.{name}", getattr(self, name)))
+        object.__setattr__(self, "r", check_number("obstacle.r", self.r, low=0.0, low_open=True))
+        R = check_number("obstacle.R", self.R, low=0.0, low_open=True)
+        if R <= self.r:
+            raise ValueError(f"obstacle.R must be greater than obstacle.r = {self.r}, got {self.R!r}")
+        object.__setattr__(self, "R", R)
+
+    @classmethod
+    def from_value(cls, value: Any, where: str = "obstacle") -> "Obstacle":
+        """From an Obstacle, a mapping ``{x, y, r, R}`` or a sequence ``(x, y, r, R)``."""
+        if isinstance(value, Obstacle):
+            return value
+        if isinstance(value, Mapping):
+            reject_unknown(where, value, ("x", "y", "r", "R"))
+            missing = [k for k in ("x", "y", "r", "R") if k not in value]
+            if missing:
+                raise ValueError(f"{where}: missing key(s) {missing}")
+            return cls(**value)
+        if isinstance(value, (list, tuple)) and len(value) == 4:
+            return cls(*value)
+        raise ValueError(f"{where} must be (x, y, r, R) or a table with keys x, y, r, R; got {value!r}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A formation task. Defaults are the paper's set 1 settings where it gives them.
+
+    Symbols follow ``paper/EQUATIONS.md``; the equation numbers are the paper's.
+    """
+
+    #: Name used in reports.
+    name: str
+    #: Centre path ``R0(s)`` (eq. 3): a :class:`~vs_formation_env.paths.Path` or a path spec table.
+    path: Path
+    #: Place-holder offsets ``L_i = (lx_i, ly_i)`` in the structure frame (eq. 3), m; N >= 1 rows.
+    offsets: tuple
+    #: Round static obstacles (eq. 5).
+    obstacles: tuple = ()
+    #: Path-parameter law: ``"time"`` (s' = 1), ``"P1"`` (eq. 17) or ``"P2"`` (eq. 21).
+    path_law: str = "P1"
+    #: ``alpha`` of P1 (eq. 17); the paper's C1 uses 1.
+    alpha: float = 1.0
+    #: ``k`` of P2 (eq. 21); the paper gives no value [choice: 1.0].
+    k: float = 1.0
+    #: ``"normalised"``: s' = 1 - (.)(2/pi) atan(V), in (0, 1] [choice]; ``"literal"``: the printed 1 - (.) atan(V).
+    law_form: str = "normalised"
+    #: Largest linear speed |v|, m/s (a small differential-drive robot).
+    v_max: float = 0.7
+    #: Largest angular speed |w|, rad/s.
+    w_max: float = 3.0
+    #: Robot body radius, m (the paper's robot radius).
+    body_radius: float = 0.175
+    #: Singular radius ``r`` of another robot seen as an obstacle, m (paper: 0.175).
+    robot_r: float = 0.175
+    #: Detection radius ``R`` of another robot seen as an obstacle, m (paper: 0.3).
+    robot_R: float = 0.3
+    #: Control period, s: the policy acts once per ``dt``.
+    dt: float = 0.01
+    #: Integration substeps per control period (collisions and s' are checked at each).
+    substeps: int = 1
+    #: ``"paper"``: collision when a centre reaches a singular radius; ``"body"``: when bodies
+    #: overlap, with every r and R inflated by ``body_radius`` (DESIGN.md decision 4).
+    collision_model: str = "paper"
+    #: Std of the initial position offset from the place-holder, m (0: start on it, the paper's case).
+    init_pos_noise: float = 0.0
+    #: Std of the initial heading offset, rad.
+    init_heading_noise: float = 0.0
+    #: Seconds simulated after ``s`` reaches the path's end before the episode is truncated.
+    settle_time: float = 2.0
+    #: Episode time limit, s; ``None``: twice the path's nominal duration plus ``settle_time``.
+    time_limit: float | None = None
+    #: Drawing bounds ``(xmin, xmax, ymin, ymax)``, m; ``None``: fitted to the path and obstacles.
+    workspace: tuple | None = None
+    #: Free-form description for reports.
+    description: str = ""
+    #: Extra data of a generated scenario (suite, level, seed), for reports.
+    meta: Mapping = field(default_factory=dict)
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        if isinstance(self.path, Mapping):
+            set_("path", make_path(dict(self.path)))
+        if not isinstance(self.path, Path):
+            raise ValueError(f"path must be a Path or a path spec table, got {type(self.path).__name__}")
+        set_("offsets", _check_offsets(self.offsets))
+        if not isinstance(self.obstacles, (list, tuple)):
+            raise ValueError(f"obstacles must be a list of (x, y, r, R), got {self.obstacles!r}")
+        set_("obstacles", tuple(Obstacle.from_value(o, f"obstacles[{n}]") for n, o in enumerate(self.obstacles)))
+        check_choice("path_law", self.path_law, PATH_LAWS)
+        check_choice("law_form", self.law_form, LAW_FORMS)
+        check_choice("collision_model", self.collision_model, COLLISION_MODELS)
+        set_("alpha", check_number("alpha", self.alpha, low=0.0))
+        set_("k", check_number("k", self.k, low=0.0, low_open=True))
+        for name in ("v_max", "w_max", "body_radius", "robot_r", "robot_R", "dt"):
+            set_(name, check_number(name, getattr(self, name), low=0.0, low_open=True))
+        if self.robot_R <= self.robot_r:
+            raise ValueError(f"robot_R must be greater than robot_r = {self.robot_r}, got {self.robot_R!r}")
+        if self.dt > 1.0:
+            raise ValueError(f"dt must be a finite number in (0, 1.0] s, got {self.dt!r}")
+        set_("substeps", check_int("substeps", self.substeps, low=1, high=1000))
+        set_("init_pos_noise", check_number("init_pos_noise", self.init_pos_noise, low=0.0))
+        set_("init_heading_noise", check_number("init_heading_noise", self.init_heading_noise, low=0.0))
+        set_("settle_time", check_number("settle_time", self.settle_time, low=0.0))
+        if self.time_limit is not None:
+            set_("time_limit", check_number("time_limit", self.time_limit, low=0.0, low_open=True))
+        if self.workspace is not None:
+            ws = tuple(check_number(f"workspace[{n}]", v) for n, v in enumerate(_seq(self.workspace, "workspace", 4)))
+            if not (ws[0] < ws[1] and ws[2] < ws[3]):
+                raise ValueError(f"workspace must be (xmin, xmax, ymin, ymax) with min < max, got {ws}")
+            set_("workspace", ws)
+        if not isinstance(self.meta, Mapping):
+            raise ValueError(f"meta must be a table, got {self.meta!r}")
+        set_("meta", dict(self.meta))
+
+    # -- derived --------------------------------------------------------------------------
+    @property
+    def n_robots(self) -> int:
+        return len(self.offsets)
+
+    @property
+    def episode_time_limit(self) -> float:
+        """The time limit in force, s."""
+        if self.time_limit is not None:
+            return self.time_limit
+        return 2.0 * self.path.s_end + self.settle_time
+
+    @property
+    def bounds(self) -> tuple:
+        """Drawing bounds: ``workspace``, or the path and obstacles with a margin."""
+        if self.workspace is not None:
+            return self.workspace
+        pts = self.path.points(400)
+        reach = max((np.hypot(*o) for o in self.offsets), default=0.0) + self.body_radius
+        lo, hi = pts.min(axis=0) - reach, pts.max(axis=0) + reach
+        for o in self.obstacles:
+            lo = np.minimum(lo, [o.x - o.R, o.y - o.R])
+            hi = np.maximum(hi, [o.x + o.R, o.y + o.R])
+        span = float(max(hi - lo)) * 0.55 + 0.3
+        mid = (lo + hi) / 2
+        return (mid[0] - span, mid[0] + span, mid[1] - span, mid[1] + span)
+
+    # -- construction ---------------------------------------------------------------------
+    def replace(self, **changes) -> "Scenario":
+        """A copy with ``changes``; unknown names are rejected with the valid ones listed."""
+        reject_unknown("Scenario", changes, FIELD_NAMES)
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "Scenario":
+        """From a plain mapping (e.g. a parsed TOML file); unknown keys are rejected."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a scenario must be a table, got {type(data).__name__}")
+        reject_unknown("scenario", data, FIELD_NAMES)
+        for required in ("name", "path", "offsets"):
+            if required not in data:
+                raise ValueError(f"scenario: missing required key {required!r}")
+        return cls(**data)
+
+    def to_dict(self) -> dict:
+        """A plain mapping that :meth:`from_dict` turns back into an equal scenario."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["path"] = dict(self.path.spec) if self.path.spec else None
+        out["offsets"] = [list(o) for o in self.offsets]
+        out["obstacles"] = [dataclasses.asdict(o) for o in self.obstacles]
+        out["workspace"] = list(self.workspace) if self.workspace is not None else None
+        return {k: v for k, v in out.items() if v is not None}
+
+
+FIELD_NAMES = tuple(f.name for f in dataclasses.fields(Scenario))
+
+
+def _seq(value, name, length=None):
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise ValueError(f"{name} must be a sequence, got {value!r}")
+    if length is not None and len(value) != length:
+        raise ValueError(f"{name} must have {length} entries, got {len(value)}")
+    return value
+
+
+def _check_offsets(offsets) -> tuple:
+    try:
+        arr = np.asarray(offsets, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"offsets must be an (N, 2) list of (lx, ly) pairs, got {offsets!r}") from None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"offsets must be an (N, 2) list of (lx, ly) pairs, got shape {arr.shape}")
+    if arr.shape[0] < 1:
+        raise ValueError("offsets must hold at least one (lx, ly) pair (an empty formation has no robots)")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("offsets must be finite numbers (found NaN or inf)")
+    return tuple((float(a), float(b)) for a, b in arr)

@@ -1,0 +1,279 @@
+"""The paper's controllers as batched, stateful policies over a :class:`FormationSim`.
+
+**C1** (the paper's design) is two parts:
+
+* the *reference generator* (eqs. 8-14): inside a detection region the
+  virtual force ``l_p = -k_p grad Gamma`` (eq. 8) gives, in the robot frame,
+  ``Psi_v = cos(th) l_px + sin(th) l_py`` and ``Psi_w = -sin(th) l_px + cos(th) l_py``
+  (eq. 9); the adjusted velocities are ``v_a = c3 Psi_v``, ``w_a = c4 Psi_w``
+  (eq. 10) and the reference velocities ``v_r = v_d + v_a``, ``w_r = w_d + w_a``
+  (eq. 11). While ``eta_i = 1`` the reference ``R_ai`` is the unicycle integral
+  of ``(v_r, w_r)`` started from the reference state at the switch time
+  (eq. 12-14); while ``eta_i = 0`` the reference is the desired pose and
+  ``v_a = w_a = 0``. ``R_a`` is the policy's state.
+* the *tracking law* (eqs. 22-23, Yu et al.'s bounded controller), with the
+  errors to the reference in the robot frame
+  ``[e_x, e_y] = Rot(-th)[x_r - x, y_r - y]``, ``e_th = th_r - th`` (wrapped):
+  ``v = v_r + c1 e_x``,
+  ``w = w_r + 4 v_r (e_y cos(e_th/2) - e_x sin(e_th/2)) + 4 c2 sin(e_th/2)``.
+
+**C2** (the paper's comparison, its ref. [18]) is a consensus tracker that
+ignores obstacles (EQUATIONS.md s.9).
+
+Both saturate their output to the robot's limits, so their actions lie in the
+action space.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import prange
+
+from ._jit import jit, jit_parallel, pick
+from .config import check_number
+from .dynamics import arc_step, saturate, wrap_angle
+from .sim import (E_TH0, E_VX0, E_VY0, E_W0, E_X0, E_Y0, P_DT, P_VMAX, P_WMAX, R_ETA, R_GX, R_GY, R_THD,
+                  R_VD, R_WD, R_XD, R_YD, FormationSim)
+
+# columns of a policy's reference array
+REF_X, REF_Y, REF_TH, REF_V, REF_W = range(5)
+
+
+@dataclass(frozen=True)
+class C1Gains:
+    """Gains of the paper's controller C1; defaults are the paper's values.
+
+    :param c1: ``c1`` of the tracking law (eq. 23), > 0.
+    :param c2: ``c2`` of the tracking law (eq. 23), > 0.
+    :param c3: ``c3``, gain from ``Psi_v`` to ``v_a`` (eq. 10), >= 0.
+    :param c4: ``c4``, gain from ``Psi_w`` to ``w_a`` (eq. 10), >= 0.
+    :param k_p: ``k_p`` of the virtual force ``l_p = -k_p grad Gamma`` (eq. 8) [choice: 1].
+    """
+
+    c1: float = 10.0
+    c2: float = 5.0
+    c3: float = 1.0
+    c4: float = 1.0
+    k_p: float = 1.0
+
+    def __post_init__(self):
+        for name in ("c1", "c2"):
+            object.__setattr__(self, name, check_number(f"C1Gains.{name}", getattr(self, name), low=0.0,
+                                                        low_open=True))
+        for name in ("c3", "c4", "k_p"):
+            object.__setattr__(self, name, check_number(f"C1Gains.{name}", getattr(self, name), low=0.0))
+
+    def array(self) -> np.ndarray:
+        return np.array([self.c1, self.c2, self.c3, self.c4, self.k_p])
+
+
+@dataclass(frozen=True)
+class C2Gains:
+    """Gains of the comparison controller C2 (paper ref. [18], EQUATIONS.md s.9).
+
+    :param k: consensus gain ``k`` (paper: 1).
+    :param lookahead: ``dx_i`` used for robots with ``lx_i = 0``, m [choice: 0.1];
+        with ``dx_i = 0`` the input matrix ``B_i`` is singular.
+    """
+
+    k: float = 1.0
+    lookahead: float = 0.1
+
+    def __post_init__(self):
+        object.__setattr__(self, "k", check_number("C2Gains.k", self.k, low=0.0))
+        object.__setattr__(self, "lookahead", check_number("C2Gains.lookahead", self.lookahead, low=0.0,
+                                                           low_open=True))
+
+
+@jit
+def tracking_law(ex, ey, eth, vr, wr, c1, c2):
+    """The tracking law of eq. (23): ``(v, w)`` from body-frame errors and reference velocities."""
+    sh, ch = math.sin(0.5 * eth), math.cos(0.5 * eth)
+    v = vr + c1 * ex
+    w = wr + 4.0 * vr * (ey * ch - ex * sh) + 4.0 * c2 * sh
+    return v, w
+
+
+@jit
+def body_error(x, y, th, xr, yr, thr):
+    """``(e_x, e_y, e_th)``: the reference minus the pose, in the robot frame (eq. 22)."""
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = xr - x, yr - y
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(thr - th)
+
+
+@jit_parallel
+def _c1_kernel(ids, pose, rec, params, gains, ra, active, action, ref):
+    n = pose.shape[1]
+    c1, c2, c3, c4, kp = gains[0], gains[1], gains[2], gains[3], gains[4]
+    for q in prange(ids.shape[0]):
+        b = ids[q]
+        dt, vmax, wmax = params[b, P_DT], params[b, P_VMAX], params[b, P_WMAX]
+        for i in range(n):
+            x, y, th = pose[b, i, 0], pose[b, i, 1], pose[b, i, 2]
+            vr, wr = rec[b, i, R_VD], rec[b, i, R_WD]
+            if rec[b, i, R_ETA] != 0.0:
+                if not active[b, i]:  # eta switched 0 -> 1: R_a starts at the reference, here the desired pose
+                    ra[b, i, 0], ra[b, i, 1], ra[b, i, 2] = rec[b, i, R_XD], rec[b, i, R_YD], rec[b, i, R_THD]
+                    active[b, i] = True
+                lpx, lpy = -kp * rec[b, i, R_GX], -kp * rec[b, i, R_GY]
+                c, s = math.cos(th), math.sin(th)
+                vr += c3 * (c * lpx + s * lpy)
+                wr += c4 * (-s * lpx + c * lpy)
+                xr, yr, thr = ra[b, i, 0], ra[b, i, 1], ra[b, i, 2]
+                ra[b, i, 0], ra[b, i, 1], ra[b, i, 2] = arc_step(xr, yr, thr, vr, wr, dt)
+            else:
+                active[b, i] = False
+                xr, yr, thr = rec[b, i, R_XD], rec[b, i, R_YD], rec[b, i, R_THD]
+            ex, ey, eth = body_error(x, y, th, xr, yr, thr)
+            v, w = tracking_law(ex, ey, eth, vr, wr, c1, c2)
+            action[b, i, 0] = saturate(v, vmax)
+            action[b, i, 1] = saturate(w, wmax)
+            ref[b, i, REF_X], ref[b, i, REF_Y], ref[b, i, REF_TH] = xr, yr, thr
+            ref[b, i, REF_V], ref[b, i, REF_W] = vr, wr
+
+
+@jit_parallel
+def _c2_kernel(ids, pose, env, offsets, params, k, lookahead, action):
+    n = pose.shape[1]
+    for q in prange(ids.shape[0]):
+        b = ids[q]
+        vmax, wmax = params[b, P_VMAX], params[b, P_WMAX]
+        x0, y0, th0 = env[b, E_X0], env[b, E_Y0], env[b, E_TH0]
+        vx0, vy0, w0 = env[b, E_VX0], env[b, E_VY0], env[b, E_W0]
+        c0, s0 = math.cos(th0), math.sin(th0)
+        # each robot's centre estimate, corrected by its look-ahead (zero for lx != 0)
+        est = np.empty((n, 2))
+        ctl = np.empty((n, 4))  # controlled point x, y and d = (dx, dy)
+        for i in range(n):
+            lx, ly = offsets[b, i, 0], offsets[b, i, 1]
+            dx, dy = -lx, -ly
+            if abs(lx) < 1e-9:
+                dx = lookahead
+            c, s = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+            rx = pose[b, i, 0] + c * dx - s * dy
+            ry = pose[b, i, 1] + s * dx + c * dy
+            ox, oy = lx + dx, ly + dy  # where the controlled point sits in the structure frame
+            est[i, 0] = rx - (c0 * ox - s0 * oy)
+            est[i, 1] = ry - (s0 * ox + c0 * oy)
+            ctl[i, 0], ctl[i, 1], ctl[i, 2], ctl[i, 3] = rx, ry, dx, dy
+        for i in range(n):
+            lx, ly = offsets[b, i, 0], offsets[b, i, 1]
+            dx, dy = ctl[i, 2], ctl[i, 3]
+            ox, oy = lx + dx, ly + dy
+            tx = x0 + c0 * ox - s0 * oy
+            ty = y0 + s0 * ox + c0 * oy
+            tvx = vx0 - w0 * (s0 * ox + c0 * oy)
+            tvy = vy0 + w0 * (c0 * ox - s0 * oy)
+            ux = tvx - (ctl[i, 0] - tx)
+            uy = tvy - (ctl[i, 1] - ty)
+            for j in range(n):
+                ux -= k * (est[i, 0] - est[j, 0])
+                uy -= k * (est[i, 1] - est[j, 1])
+            c, s = math.cos(pose[b, i, 2]), math.sin(pose[b, i, 2])
+            b01 = -dx * s - dy * c
+            b11 = dx * c - dy * s
+            v = (b11 * ux - b01 * uy) / dx
+            w = (-s * ux + c * uy) / dx
+            action[b, i, 0] = saturate(v, vmax)
+            action[b, i, 1] = saturate(w, wmax)
+
+
+class _BatchedPolicy:
+    """Shared bookkeeping of the batched policies.
+
+    A policy computes an env's action once per simulator state: the state is
+    stamped by ``(sim.epochs[b], sim.steps[b])``, so asking twice (or after a
+    partial reset of *other* envs) returns the same action and advances no
+    internal state twice.
+    """
+
+    name = "policy"
+
+    def __init__(self):
+        self._stamp = np.zeros((0, 2), dtype=np.int64)
+        self._action = np.zeros((0, 0, 2))
+
+    def reset(self, sim: FormationSim, env_ids=None) -> None:
+        """Forget the state of the given envs (default: all); call after ``sim.reset``."""
+        shape = (sim.n_envs, sim.n_robots)
+        if env_ids is None or self._action.shape[:2] != shape:
+            self._stamp = np.full((sim.n_envs, 2), -1, dtype=np.int64)
+            self._action = np.zeros(shape + (2,))
+            self._allocate(shape)
+        else:
+            ids = np.asarray(env_ids, dtype=np.int64)
+            self._stamp[ids] = -1
+            self._forget(ids)
+
+    def act(self, sim: FormationSim) -> np.ndarray:
+        """Actions ``(B, N, 2)`` in physical units for the simulator's current state."""
+        if sim.record is None:
+            raise RuntimeError("reset the simulator before asking for actions")
+        if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
+            raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
+        stamp = np.stack([sim.epochs, sim.steps], axis=1)
+        ids = np.flatnonzero(np.any(stamp != self._stamp, axis=1))
+        if ids.size:
+            self._compute(sim, ids)
+            self._stamp[ids] = stamp[ids]
+        return self._action.copy()
+
+    def _allocate(self, shape) -> None:
+        pass
+
+    def _forget(self, ids) -> None:
+        pass
+
+    def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class C1Policy(_BatchedPolicy):
+    """The paper's controller C1: replanned reference (eqs. 8-14) + tracking law (eq. 23).
+
+    State: the replanned reference ``R_a`` per robot and whether it is active.
+    :attr:`reference` holds the reference ``(x_r, y_r, th_r, v_r, w_r)`` used
+    for the last actions, per robot (columns ``REF_*``).
+    """
+
+    name = "c1"
+
+    def __init__(self, gains: C1Gains | None = None):
+        super().__init__()
+        self.gains = gains if gains is not None else C1Gains()
+        if not isinstance(self.gains, C1Gains):
+            raise ValueError(f"gains must be a C1Gains, got {type(self.gains).__name__}")
+        self._garr = self.gains.array()
+        self._allocate((0, 0))
+
+    def _allocate(self, shape) -> None:
+        self._ra = np.zeros(shape + (3,))
+        self._active = np.zeros(shape, dtype=np.bool_)
+        self.reference = np.zeros(shape + (5,))
+
+    def _forget(self, ids) -> None:
+        self._active[ids] = False
+
+    def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:
+        pick(_c1_kernel, ids.size)(ids, sim.record.pose, sim.record.robot, sim.params, self._garr,
+                                   self._ra, self._active, self._action, self.reference)
+
+
+class C2Policy(_BatchedPolicy):
+    """The paper's comparison controller C2 (consensus tracking, ignores obstacles)."""
+
+    name = "c2"
+
+    def __init__(self, gains: C2Gains | None = None):
+        super().__init__()
+        self.gains = gains if gains is not None else C2Gains()
+        if not isinstance(self.gains, C2Gains):
+            raise ValueError(f"gains must be a C2Gains, got {type(self.gains).__name__}")
+
+    def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:
+        pick(_c2_kernel, ids.size)(ids, sim.record.pose, sim.record.env, sim.offsets, sim.params,
+                                   self.gains.k, self.gains.lookahead, self._action)

@@ -1,0 +1,370 @@
+"""Centre paths of the virtual structure, ``R0(s) = (x0(s), y0(s))`` (paper eq. 3).
+
+The path parameter ``s`` is measured in seconds of *nominal* time: with the
+``time`` law (``s' = 1``) the structure's centre moves along the path at the
+path's design speed. The paper's own paths (sets 1-3) move at 0.2 m/s.
+
+Every path, whatever its kind, is compiled into one numeric table of
+*segments*. A segment covers ``s`` in ``[s0, s0 + duration)`` and, with the
+local parameter ``u = s - s0``, each coordinate is
+
+    q(u) = c0 + c1 u + c2 u^2 + c3 u^3 + sum_j a_j sin(w_j u + phi_j),  j = 1, 2
+
+which holds lines, circular arcs, full circles, Gerono lemniscates and cubic
+spline pieces exactly, with analytic first, second and third derivatives in
+``s``. (The third derivative is needed for the desired angular velocity of an
+offset place-holder, eq. 4.) A single kernel, :func:`path_eval`, evaluates
+every kind, so there is one implementation of path geometry.
+
+Before the first segment and after the last, the end segments' formulas are
+extended; the simulator clamps ``s`` to ``[0, s_end]`` in any case.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ._jit import jit
+
+# Column layout of a segment row.
+S0, DURATION = 0, 1
+X_POLY, Y_POLY = 2, 6  # four polynomial coefficients each
+X_SIN, Y_SIN = 10, 16  # two (amplitude, frequency, phase) triples each
+ROW = 22
+
+
+@jit
+def _coord(row, poly, sin0, u):
+    """Value and first three u-derivatives of one coordinate of a segment."""
+    c0, c1, c2, c3 = row[poly], row[poly + 1], row[poly + 2], row[poly + 3]
+    q = c0 + u * (c1 + u * (c2 + u * c3))
+    d1 = c1 + u * (2.0 * c2 + 3.0 * c3 * u)
+    d2 = 2.0 * c2 + 6.0 * c3 * u
+    d3 = 6.0 * c3
+    for j in range(2):
+        a = row[sin0 + 3 * j]
+        if a != 0.0:
+            w = row[sin0 + 3 * j + 1]
+            arg = w * u + row[sin0 + 3 * j + 2]
+            sn = math.sin(arg)
+            cs = math.cos(arg)
+            q += a * sn
+            d1 += a * w * cs
+            d2 -= a * w * w * sn
+            d3 -= a * w * w * w * cs
+    return q, d1, d2, d3
+
+
+@jit
+def find_segment(table, nseg, s):
+    """Index of the segment holding ``s``: the last one with ``s0 <= s``."""
+    lo, hi = 0, nseg - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if table[mid, S0] <= s:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+@jit
+def path_eval(table, nseg, s):
+    """``R0(s)`` and its first three s-derivatives.
+
+    Returns ``(x, y, x_s, y_s, x_ss, y_ss, x_sss, y_sss)``.
+    """
+    k = find_segment(table, nseg, s)
+    row = table[k]
+    u = s - row[S0]
+    x, xs, xss, xsss = _coord(row, X_POLY, X_SIN, u)
+    y, ys, yss, ysss = _coord(row, Y_POLY, Y_SIN, u)
+    return x, y, xs, ys, xss, yss, xsss, ysss
+
+
+@jit
+def _eval_many(table, nseg, s, out):
+    for n in range(s.shape[0]):
+        r = path_eval(table, nseg, s[n])
+        for c in range(8):
+            out[n, c] = r[c]
+
+
+@dataclass(frozen=True, eq=False)
+class Path:
+    """A centre path compiled to segments; build one with the functions below.
+
+    :param table: ``(n_segments, ROW)`` segment table (see the module docstring).
+    :param s_end: the value of ``s`` at the end of the path (its nominal duration, s).
+    :param kind: a short name of how it was built, for reports.
+    """
+
+    table: np.ndarray
+    s_end: float
+    kind: str = "custom"
+    spec: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        table = np.ascontiguousarray(self.table, dtype=np.float64)
+        if table.ndim != 2 or table.shape[1] != ROW or table.shape[0] < 1:
+            raise ValueError(f"path table must have shape (n>=1, {ROW}), got {table.shape}")
+        if not np.all(np.isfinite(table)):
+            raise ValueError("path table holds a NaN or inf")
+        if np.any(np.diff(table[:, S0]) <= 0):
+            raise ValueError("path segments must start at strictly increasing s")
+        if not (math.isfinite(self.s_end) and self.s_end > 0):
+            raise ValueError(f"path s_end must be a finite number > 0, got {self.s_end}")
+        table.setflags(write=False)
+        object.__setattr__(self, "table", table)
+
+    @property
+    def n_segments(self) -> int:
+        return self.table.shape[0]
+
+    def evaluate(self, s) -> np.ndarray:
+        """``R0`` and its derivatives at ``s`` (any shape): array ``(..., 4, 2)``.
+
+        ``out[..., k, :]`` is the k-th s-derivative of ``(x0, y0)``.
+        """
+        s = np.asarray(s, dtype=np.float64)
+        flat = np.ascontiguousarray(s.reshape(-1))
+        out = np.empty((flat.size, 8))
+        _eval_many(self.table, self.n_segments, flat, out)
+        return out.reshape(s.shape + (4, 2))
+
+    def heading(self, s) -> np.ndarray:
+        """Path heading ``th0(s) = atan2(y0_s, x0_s)`` (eq. 3)."""
+        d = self.evaluate(s)[..., 1, :]
+        return np.arctan2(d[..., 1], d[..., 0])
+
+    def points(self, n: int = 400) -> np.ndarray:
+        """``n`` points ``(n, 2)`` along the path from s = 0 to s_end, for drawing."""
+        return self.evaluate(np.linspace(0.0, self.s_end, n))[:, 0, :]
+
+
+def _row(s0, duration, x_poly=(0, 0, 0, 0), y_poly=(0, 0, 0, 0), x_sin=(), y_sin=()):
+    row = np.zeros(ROW)
+    row[S0], row[DURATION] = s0, duration
+    row[X_POLY:X_POLY + 4] = x_poly
+    row[Y_POLY:Y_POLY + 4] = y_poly
+    for j, term in enumerate(x_sin):
+        row[X_SIN + 3 * j:X_SIN + 3 * j + 3] = term
+    for j, term in enumerate(y_sin):
+        row[Y_SIN + 3 * j:Y_SIN + 3 * j + 3] = term
+    return row
+
+
+def _check_positive(name, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _check_point(name, value):
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite (x, y) pair, got {value!r}")
+    return arr
+
+
+def piecewise(start: Sequence[float], heading: float, moves: Sequence[Sequence], speed: float = 0.2) -> Path:
+    """A path of straight lines and circular arcs driven at constant ``speed``.
+
+    :param start: the start point (x, y), m.
+    :param heading: the start heading, rad.
+    :param moves: a list of ``("line", length_m)`` and
+        ``("arc", radius_m, angle_deg)``; a positive angle turns left
+        (counter-clockwise), a negative one right.
+    :param speed: the design speed along the path, m/s (``|R0'(s)|``).
+    """
+    p = _check_point("start", start)
+    th = float(heading)
+    if not math.isfinite(th):
+        raise ValueError(f"heading must be finite, got {heading!r}")
+    _check_positive("speed", speed)
+    if len(moves) == 0:
+        raise ValueError("moves must hold at least one ('line', length) or ('arc', radius, angle_deg)")
+    rows, s0 = [], 0.0
+    for n, move in enumerate(moves):
+        kind = move[0] if len(move) else None
+        if kind == "line" and len(move) == 2:
+            length = float(move[1])
+            _check_positive(f"moves[{n}] line length", length)
+            c, sn = math.cos(th), math.sin(th)
+            duration = length / speed
+            rows.append(_row(s0, duration, (p[0], speed * c, 0, 0), (p[1], speed * sn, 0, 0)))
+            p = p + length * np.array([c, sn])
+        elif kind == "arc" and len(move) == 3:
+            radius, angle = float(move[1]), math.radians(float(move[2]))
+            _check_positive(f"moves[{n}] arc radius", radius)
+            if not (math.isfinite(angle) and angle != 0.0):
+                raise ValueError(f"moves[{n}] arc angle must be finite and non-zero, got {move[2]!r}")
+            sigma = math.copysign(1.0, angle)
+            centre = p + sigma * radius * np.array([-math.sin(th), math.cos(th)])
+            phi0 = th - sigma * math.pi / 2
+            omega = sigma * speed / radius
+            duration = radius * abs(angle) / speed
+            rows.append(_row(s0, duration, (centre[0], 0, 0, 0), (centre[1], 0, 0, 0),
+                             x_sin=[(radius, omega, phi0 + math.pi / 2)], y_sin=[(radius, omega, phi0)]))
+            phi = phi0 + omega * duration
+            p = centre + radius * np.array([math.cos(phi), math.sin(phi)])
+            th += angle
+        else:
+            raise ValueError(
+                f"moves[{n}] must be ('line', length) or ('arc', radius, angle_deg), got {tuple(move)!r}")
+        s0 += duration
+    spec = dict(kind="piecewise", start=[float(v) for v in start], heading=float(heading),
+                moves=[list(m) for m in moves], speed=float(speed))
+    return Path(np.array(rows), s0, "piecewise", spec)
+
+
+def line(start: Sequence[float], end: Sequence[float], speed: float = 0.2) -> Path:
+    """A straight line from ``start`` to ``end`` at constant ``speed``."""
+    a, b = _check_point("start", start), _check_point("end", end)
+    length = float(np.hypot(*(b - a)))
+    if length <= 0:
+        raise ValueError("line start and end must differ")
+    path = piecewise(a, math.atan2(b[1] - a[1], b[0] - a[0]), [("line", length)], speed)
+    return Path(path.table, path.s_end, "line",
+                dict(kind="line", start=list(map(float, a)), end=list(map(float, b)), speed=float(speed)))
+
+
+def arc(center: Sequence[float], radius: float, start_angle: float, sweep: float, speed: float = 0.2) -> Path:
+    """A circular arc about ``center`` from polar angle ``start_angle`` (rad)
+    through ``sweep`` rad (positive: counter-clockwise) at constant ``speed``."""
+    c = _check_point("center", center)
+    _check_positive("radius", radius)
+    if not (math.isfinite(sweep) and sweep != 0):
+        raise ValueError(f"sweep must be finite and non-zero, got {sweep!r}")
+    sigma = math.copysign(1.0, sweep)
+    start = c + radius * np.array([math.cos(start_angle), math.sin(start_angle)])
+    path = piecewise(start, start_angle + sigma * math.pi / 2, [("arc", radius, math.degrees(sweep))], speed)
+    return Path(path.table, path.s_end, "arc",
+                dict(kind="arc", center=list(map(float, c)), radius=float(radius),
+                     start_angle=float(start_angle), sweep=float(sweep), speed=float(speed)))
+
+
+def circle(center: Sequence[float] = (0.0, 0.0), radius: float = 2.0, speed: float = 0.2, laps: float = 1.0) -> Path:
+    """A counter-clockwise circle started at its lowest point, ``laps`` times round."""
+    _check_positive("laps", laps)
+    path = arc(center, radius, -math.pi / 2, 2 * math.pi * laps, speed)
+    return Path(path.table, path.s_end, "circle",
+                dict(kind="circle", center=list(map(float, center)), radius=float(radius),
+                     speed=float(speed), laps=float(laps)))
+
+
+def lemniscate(center: Sequence[float] = (0.0, 0.0), a: float = 3.0, speed: float = 0.2, laps: float = 1.0) -> Path:
+    """A figure-eight (lemniscate of Gerono): ``x = a sin(wt)``, ``y = (a/2) sin(2wt)``.
+
+    ``w`` is chosen so one lap takes the lap length divided by ``speed``
+    (the speed along it varies; ``speed`` is its mean).
+    """
+    c = _check_point("center", center)
+    _check_positive("a", a)
+    _check_positive("speed", speed)
+    _check_positive("laps", laps)
+    t = np.linspace(0.0, 2 * math.pi, 20001)
+    dx, dy = a * np.cos(t), a * np.cos(2 * t)
+    lap_length = float(np.trapezoid(np.hypot(dx, dy), t))
+    w = 2 * math.pi * speed / lap_length
+    duration = laps * lap_length / speed
+    row = _row(0.0, duration, (c[0], 0, 0, 0), (c[1], 0, 0, 0), x_sin=[(a, w, 0.0)], y_sin=[(a / 2, 2 * w, 0.0)])
+    return Path(row[None, :], duration, "lemniscate",
+                dict(kind="lemniscate", center=list(map(float, c)), a=float(a), speed=float(speed), laps=float(laps)))
+
+
+def spline(waypoints: Sequence[Sequence[float]], speed: float = 0.2) -> Path:
+    """A natural cubic spline through ``waypoints`` (at least 2 distinct, consecutive
+    points), with knots spaced by chord length / ``speed``."""
+    pts = np.asarray(waypoints, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2 or not np.all(np.isfinite(pts)):
+        raise ValueError(f"waypoints must be a finite (n >= 2, 2) array, got shape {pts.shape}")
+    _check_positive("speed", speed)
+    chords = np.hypot(*np.diff(pts, axis=0).T)
+    if np.any(chords <= 1e-9):
+        raise ValueError("consecutive waypoints must differ")
+    h = chords / speed
+    knots = np.concatenate([[0.0], np.cumsum(h)])
+    second = np.zeros_like(pts)  # natural spline: zero second derivative at both ends
+    n = len(pts)
+    if n > 2:
+        A = np.zeros((n - 2, n - 2))
+        rhs = np.zeros((n - 2, 2))
+        for k in range(1, n - 1):
+            A[k - 1, k - 1] = 2 * (h[k - 1] + h[k])
+            if k > 1:
+                A[k - 1, k - 2] = h[k - 1]
+            if k < n - 2:
+                A[k - 1, k] = h[k]
+            rhs[k - 1] = 6 * ((pts[k + 1] - pts[k]) / h[k] - (pts[k] - pts[k - 1]) / h[k - 1])
+        second[1:-1] = np.linalg.solve(A, rhs)
+    rows = []
+    for k in range(n - 1):
+        hk, m0, m1 = h[k], second[k], second[k + 1]
+        c1 = (pts[k + 1] - pts[k]) / hk - hk * (2 * m0 + m1) / 6
+        coef = np.stack([pts[k], c1, m0 / 2, (m1 - m0) / (6 * hk)])
+        rows.append(_row(knots[k], hk, coef[:, 0], coef[:, 1]))
+    return Path(np.array(rows), float(knots[-1]), "spline",
+                dict(kind="spline", waypoints=pts.tolist(), speed=float(speed)))
+
+
+def paper_set1() -> Path:
+    """The centre path of the paper's sets 1 and 2 (EQUATIONS.md s.10).
+
+    ``T1 = 5``, ``T2 = 5 + 2.5 pi``, ``T3 = 5 + 5 pi``, ``T4 = 10 + 5 pi``; 0.2 m/s:
+    a line from (-2, 1), a clockwise and a counter-clockwise quarter circle of
+    radius 1, and a line ending at (2, -1).
+    """
+    path = piecewise((-2.0, 1.0), 0.0, [("line", 1.0), ("arc", 1.0, -90.0), ("arc", 1.0, 90.0), ("line", 1.0)], 0.2)
+    return Path(path.table, path.s_end, "paper_set1", dict(kind="paper_set1"))
+
+
+def paper_set3() -> Path:
+    """The S-shaped centre path of the paper's set 3 (EQUATIONS.md s.10).
+
+    ``T1 = 30``, ``T2 = 30 + 10 pi``, ``T3 = 50 + 10 pi``, ``T4 = 50 + 20 pi``;
+    0.2 m/s, half circles of radius 2. The paper does not give the length of
+    the final line **[choice]**: 30 s (6 m, as long as the first), ending at (4, 4).
+    """
+    moves = [("line", 6.0), ("arc", 2.0, 180.0), ("line", 4.0), ("arc", 2.0, -180.0), ("line", 6.0)]
+    path = piecewise((-4.0, -4.0), 0.0, moves, 0.2)
+    return Path(path.table, path.s_end, "paper_set3", dict(kind="paper_set3"))
+
+
+_BUILDERS = {
+    "piecewise": piecewise,
+    "line": line,
+    "arc": arc,
+    "circle": circle,
+    "lemniscate": lemniscate,
+    "spline": spline,
+    "paper_set1": paper_set1,
+    "paper_set3": paper_set3,
+}
+
+PATH_KINDS = tuple(_BUILDERS)
+
+
+def make_path(spec: dict) -> Path:
+    """Build a path from a plain mapping such as a TOML table:
+    ``{"kind": "circle", "radius": 2.0}``; ``kind`` is one of :data:`PATH_KINDS`
+    and the other keys are the keyword arguments of that builder."""
+    if not isinstance(spec, dict) or "kind" not in spec:
+        raise ValueError(f"path spec must be a table with a 'kind' key (one of {', '.join(PATH_KINDS)})")
+    kwargs = dict(spec)
+    kind = kwargs.pop("kind")
+    if kind not in _BUILDERS:
+        raise ValueError(f"path kind {kind!r} is unknown; allowed: {', '.join(PATH_KINDS)}")
+    import inspect
+
+    params = inspect.signature(_BUILDERS[kind]).parameters
+    unknown = sorted(set(kwargs) - set(params))
+    if unknown:
+        raise ValueError(f"path kind {kind!r} got unknown keys {unknown}; allowed: {sorted(params)}")
+    try:
+        return _BUILDERS[kind](**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"path kind {kind!r}: {exc}") from None

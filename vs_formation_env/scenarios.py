@@ -1,0 +1,218 @@
+"""Named scenarios (the paper's sets 1-3), TOML files, and seeded random obstacle fields.
+
+``get_scenario(name, **overrides)`` is the one entry point: a registered name
+(:data:`SCENARIOS`), a path to a ``.toml`` file, or a random-field name
+``random_<level>_<split>_<seed>`` such as ``random_medium_test_1000003``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import paths
+from .config import Obstacle, Scenario, check_choice, check_int
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+
+# ---- formations ---------------------------------------------------------------------------
+def line_formation(n: int, spacing: float = 1.2) -> tuple:
+    """``n`` robots side by side across the path, centred, ``spacing`` apart (m)."""
+    n = check_int("n_robots", n, low=1)
+    return tuple((0.0, spacing * ((n - 1) / 2 - i)) for i in range(n))
+
+
+def polygon_formation(n: int, radius: float = 0.6) -> tuple:
+    """``n`` robots on a circle of ``radius`` (m), the first one ahead of the centre."""
+    n = check_int("n_robots", n, low=1)
+    if n == 1:
+        return ((0.0, 0.0),)
+    return tuple((radius * math.cos(2 * math.pi * i / n), radius * math.sin(2 * math.pi * i / n))
+                 for i in range(n))
+
+
+#: The paper's set 1 triangle [choice, signs lost]: two robots beside the centre, one behind.
+TRIANGLE = ((0.0, 0.6), (0.0, -0.6), (-0.6, 0.0))
+#: Set 3's four-robot formation [choice]: a diamond.
+DIAMOND = ((0.6, 0.0), (0.0, 0.6), (-0.6, 0.0), (0.0, -0.6))
+#: Set 3's two-robot formation [choice]: side by side.
+PAIR = ((0.0, 0.6), (0.0, -0.6))
+
+SMALL = dict(r=0.2, R=0.3)
+LARGE = dict(r=0.5, R=0.8)
+
+
+# ---- the paper's scenarios ----------------------------------------------------------------
+def paper_set1(**overrides) -> Scenario:
+    """Set 1: three robots in a triangle along the line-arc-arc-line path, two small
+    obstacles, law P1 with alpha = 1 (the paper's C1 setting). 4 m x 4 m."""
+    sc = Scenario(
+        name="paper_set1", path=paths.paper_set1(), offsets=TRIANGLE,
+        obstacles=(Obstacle(-1.0, 0.2, **SMALL), Obstacle(1.0, -1.9, **SMALL)),
+        path_law="P1", alpha=1.0, workspace=(-2.5, 2.5, -2.5, 2.5),
+        description="Paper set 1 (Figs. 7-11): C1 vs C2 on the line-arc-arc-line path.")
+    return sc.replace(**overrides) if overrides else sc
+
+
+def paper_set2(path_law: str = "P2", **overrides) -> Scenario:
+    """Set 2: set 1 plus a large obstacle on the path at (1, -1) that leaves a narrow
+    gap to (1, -1.9). ``path_law`` P1 or P2 (default P2, with k = 1 unless overridden)."""
+    check_choice("path_law", path_law, ("P1", "P2"))
+    base = paper_set1()
+    sc = base.replace(name="paper_set2", path_law=path_law,
+                      obstacles=base.obstacles + (Obstacle(1.0, -1.0, **LARGE),),
+                      description="Paper set 2 (Figs. 12-14): C1-P1 vs C1-P2 at a large obstacle.")
+    return sc.replace(**overrides) if overrides else sc
+
+
+def paper_set3(n_robots: int = 3, **overrides) -> Scenario:
+    """Set 3: the S-shaped path (10 m x 10 m), four obstacles, law P2; ``n_robots``
+    2 (side by side), 3 (triangle) or 4 (diamond)."""
+    n_robots = check_choice("n_robots", n_robots, (2, 3, 4))
+    offsets = {2: PAIR, 3: TRIANGLE, 4: DIAMOND}[n_robots]
+    sc = Scenario(
+        name=f"paper_set3_n{n_robots}", path=paths.paper_set3(), offsets=offsets,
+        obstacles=(Obstacle(4.0, -3.5, **SMALL), Obstacle(1.7, 0.5, **SMALL), Obstacle(2.0, 0.5, **SMALL),
+                   Obstacle(-2.0, 3.0, **LARGE)),
+        path_law="P2", workspace=(-5.0, 5.0, -5.0, 5.0),
+        description=f"Paper set 3 (Figs. 15-17): C1-P2 with {n_robots} robots on the S path.")
+    return sc.replace(**overrides) if overrides else sc
+
+
+# ---- random obstacle fields ---------------------------------------------------------------
+@dataclass(frozen=True)
+class Level:
+    """A difficulty level of the random-field suite."""
+
+    n_robots: int
+    n_obstacles: int
+    n_moves: int
+    large_fraction: float
+    gap: tuple  # range of obstacle-centre distance from the path, m
+
+
+LEVELS = {
+    "easy": Level(n_robots=3, n_obstacles=3, n_moves=3, large_fraction=0.0, gap=(0.5, 1.2)),
+    "medium": Level(n_robots=3, n_obstacles=6, n_moves=4, large_fraction=0.25, gap=(0.3, 1.0)),
+    "hard": Level(n_robots=4, n_obstacles=10, n_moves=5, large_fraction=0.3, gap=(0.0, 0.9)),
+}
+
+#: Seeds of the random-field suite: training uses [0, 1_000_000), testing [1_000_000, 2_000_000).
+SPLITS = {"train": (0, 1_000_000), "test": (1_000_000, 2_000_000)}
+#: The documented test seeds learned policies are compared on (per level).
+TEST_SEEDS = tuple(range(1_000_000, 1_000_020))
+
+
+def random_field(level: str = "medium", seed: int = 0, split: str = "train", **overrides) -> Scenario:
+    """A seeded random task: a random line/arc path, random obstacles beside it.
+
+    The same ``(level, seed)`` always gives the same scenario; ``seed`` must lie
+    in the ``split``'s range (:data:`SPLITS`), so train and test never overlap.
+    Obstacles never cover the robots' start or the first two seconds of path.
+    """
+    check_choice("level", level, tuple(LEVELS))
+    check_choice("split", split, tuple(SPLITS))
+    lo, hi = SPLITS[split]
+    seed = check_int("seed", seed, low=lo, high=hi - 1)
+    rng = np.random.default_rng([seed, list(LEVELS).index(level)])
+    lv = LEVELS[level]
+    moves = []
+    for _ in range(lv.n_moves):
+        if rng.random() < 0.5:
+            moves.append(("line", float(rng.uniform(1.0, 2.5))))
+        else:
+            moves.append(("arc", float(rng.uniform(1.2, 2.5)), float(rng.choice([-1, 1]) * rng.uniform(45, 120))))
+    path = paths.piecewise((0.0, 0.0), 0.0, [("line", 1.0)] + moves, 0.2)
+    offsets = TRIANGLE if lv.n_robots == 3 else DIAMOND
+    start = path.evaluate(0.0)[0]
+    obstacles: list[Obstacle] = []
+    tries = 0
+    while len(obstacles) < lv.n_obstacles and tries < 1000:
+        tries += 1
+        big = rng.random() < lv.large_fraction
+        r, R = (0.4, 0.65) if big else (0.2, 0.3)
+        s = rng.uniform(min(10.0, path.s_end / 2), path.s_end)
+        ev = path.evaluate(s)
+        normal = np.array([-ev[1, 1], ev[1, 0]]) / np.hypot(*ev[1])
+        centre = ev[0] + normal * rng.choice([-1.0, 1.0]) * rng.uniform(*lv.gap)
+        if np.hypot(*(centre - start)) < R + 1.5:
+            continue
+        if any(np.hypot(centre[0] - o.x, centre[1] - o.y) < R + o.R for o in obstacles):
+            continue
+        obstacles.append(Obstacle(float(centre[0]), float(centre[1]), r, R))
+    sc = Scenario(
+        name=f"random_{level}_{split}_{seed}", path=path, offsets=offsets, obstacles=tuple(obstacles),
+        path_law="P2", description=f"Random field, level {level}, {split} seed {seed}.",
+        meta=dict(suite="random", level=level, split=split, seed=seed))
+    return sc.replace(**overrides) if overrides else sc
+
+
+def random_field_sampler(level: str = "medium", split: str = "train", **overrides) -> Callable:
+    """A ``rng -> Scenario`` callable for :class:`FormationSim`: each reset draws a seed
+    of the split from the env's generator."""
+    check_choice("level", level, tuple(LEVELS))
+    lo, hi = SPLITS[check_choice("split", split, tuple(SPLITS))]
+    random_field(level, lo, split, **overrides)  # validate the overrides once, up front
+
+    def sample(rng: np.random.Generator) -> Scenario:
+        return random_field(level, int(rng.integers(lo, hi)), split, **overrides)
+
+    sample.level, sample.split = level, split
+    return sample
+
+
+# ---- lookup -------------------------------------------------------------------------------
+SCENARIOS: dict[str, Callable[..., Scenario]] = {
+    "paper_set1": paper_set1,
+    "paper_set2": paper_set2,
+    "paper_set2_p1": lambda **kw: paper_set2("P1", **kw),
+    "paper_set2_p2": lambda **kw: paper_set2("P2", **kw),
+    "paper_set3": paper_set3,
+    "paper_set3_n2": lambda **kw: paper_set3(2, **kw),
+    "paper_set3_n3": lambda **kw: paper_set3(3, **kw),
+    "paper_set3_n4": lambda **kw: paper_set3(4, **kw),
+}
+
+
+def load_toml(path: str | os.PathLike, **overrides) -> Scenario:
+    """A scenario from a TOML file (parsed with the standard safe loader).
+
+    The file holds :class:`Scenario` fields at top level, ``[path]`` as a path
+    spec table (see :func:`vs_formation_env.paths.make_path`) and
+    ``[[obstacles]]`` tables of ``x, y, r, R``.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise ValueError(f"scenario file {os.fspath(path)!r} cannot be read: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"scenario file {os.fspath(path)!r} is not valid TOML: {exc}") from None
+    data.setdefault("name", os.path.splitext(os.path.basename(os.fspath(path)))[0])
+    sc = Scenario.from_dict(data)
+    return sc.replace(**overrides) if overrides else sc
+
+
+def get_scenario(name: str | Scenario, **overrides) -> Scenario:
+    """A scenario by registered name, TOML file path, or ``random_<level>_<split>_<seed>``."""
+    if isinstance(name, Scenario):
+        return name.replace(**overrides) if overrides else name
+    if not isinstance(name, str):
+        raise ValueError(f"scenario must be a name or a Scenario, got {name!r}")
+    if name in SCENARIOS:
+        return SCENARIOS[name](**overrides)
+    if name.endswith(".toml"):
+        return load_toml(name, **overrides)
+    parts = name.split("_")
+    if len(parts) == 4 and parts[0] == "random" and parts[3].isdigit():
+        return random_field(parts[1], int(parts[3]), parts[2], **overrides)
+    raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}, a .toml file, "
+                     f"or random_<{'|'.join(LEVELS)}>_<train|test>_<seed>")
