@@ -266,10 +266,10 @@ def _check_offsets(offsets) -> tuple:
         arr = np.asarray(offsets, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"offsets must be an (N, 2) list of (lx, ly) pairs, got {offsets!r}") from None
+    if arr.size == 0:
+        raise ValueError("offsets must hold at least one (lx, ly) pair (an empty formation has no robots)")
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise ValueError(f"offsets must be an (N, 2) list of (lx, ly) pairs, got shape {arr.shape}")
-    if arr.shape[0] < 1:
-        raise ValueError("offsets must hold at least one (lx, ly) pair (an empty formation has no robots)")
     if not np.all(np.isfinite(arr)):
         raise ValueError("offsets must be finite numbers (found NaN or inf)")
     return tuple((float(a), float(b)) for a, b in arr)

@@ -39,12 +39,17 @@ class Trajectory:
         return {k: np.stack(v) for k, v in self.__dict__.items()}
 
 
-def episode_done(sim: FormationSim, settled_for: np.ndarray, collided_ever: np.ndarray,
+def episode_done(sim: FormationSim, reached_at: np.ndarray, collided_ever: np.ndarray,
                  stop_on_collision: bool) -> np.ndarray:
-    """``(B,)`` True where the episode is over (see the module docstring)."""
+    """``(B,)`` True where the episode is over (see the module docstring).
+
+    :param reached_at: time each env's ``s`` first reached the path end (NaN before).
+    """
     limit = np.array([sc.episode_time_limit for sc in sim.scenarios])
     settle = np.array([sc.settle_time for sc in sim.scenarios])
-    done = (sim.t >= limit - 1e-9) | (sim.record.at_end & (settled_for >= settle - 1e-9))
+    with np.errstate(invalid="ignore"):
+        settled = sim.t - reached_at >= settle - 1e-9
+    done = (sim.t >= limit - 1e-9) | settled
     if stop_on_collision:
         done |= collided_ever
     return done
@@ -67,7 +72,7 @@ def rollout(sim: FormationSim, policy, seed: int | None = 0, stop_on_collision: 
     if traj is not None:
         traj.add(rec)
     running = np.ones(sim.n_envs, dtype=bool)
-    settled = np.zeros(sim.n_envs)
+    reached_at = np.where(rec.at_end, 0.0, np.nan)
     collided = rec.collided.any(axis=1)
     horizon = max(sc.episode_time_limit for sc in sim.scenarios)
     while running.any():
@@ -77,9 +82,9 @@ def rollout(sim: FormationSim, policy, seed: int | None = 0, stop_on_collision: 
         metrics.update(rec, sim.dt, ids)
         if traj is not None:
             traj.add(rec)
-        settled = np.where(rec.at_end, settled + sim.dt, 0.0)
+        reached_at = np.where(np.isnan(reached_at) & rec.at_end, sim.t, reached_at)
         collided |= rec.collided.any(axis=1)
-        running &= ~episode_done(sim, settled, collided, stop_on_collision)
+        running &= ~episode_done(sim, reached_at, collided, stop_on_collision)
         if progress is not None:
             progress(float(sim.t.max()), horizon)
     return [metrics.summary(b) for b in range(sim.n_envs)], traj

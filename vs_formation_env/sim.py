@@ -32,6 +32,9 @@ from .potential import gamma_term
  P_ROBOT_R, P_ROBOT_BIG_R, P_S_END) = range(13)
 N_PARAMS = 13
 
+#: ``s`` within this fraction of ``s_end`` counts as the end of the path.
+S_END_TOL = 1e-12
+
 # ---- per-robot record columns ------------------------------------------------------------
 (R_XD, R_YD, R_THD, R_VD, R_WD,            # desired pose and velocities (eqs. 3-4)
  R_GAMMA_OBS, R_GAMMA_ROB, R_GX, R_GY,     # Gamma from obstacles / robots, grad of their sum (eqs. 5-7)
@@ -171,7 +174,9 @@ def _step_kernel(action, pose, s_arr, tab, nseg, offsets, obst, nobst, params, o
                                     applied[b, i, 0], applied[b, i, 1], h)
                 pose[b, i, 0], pose[b, i, 1], pose[b, i, 2] = x, y, th
             s_new = s_arr[b] + sdot * h
-            s_arr[b] = min(max(s_new, 0.0), p[P_S_END])
+            if s_new >= p[P_S_END] - S_END_TOL * p[P_S_END]:  # absorb the round-off of summing h
+                s_new = p[P_S_END]
+            s_arr[b] = max(s_new, 0.0)
         _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, env)
         for i in range(n):
             collided[b, i] = collided[b, i] or rec[b, i, R_COLLIDED] != 0.0
@@ -361,6 +366,9 @@ class FormationSim:
             if n_envs is not None and n_envs != len(scenarios):
                 raise ValueError(f"n_envs = {n_envs} but {len(scenarios)} scenarios were given")
             n_envs = len(scenarios)
+            counts = sorted({s.n_robots for s in scenarios})
+            if len(counts) > 1:
+                raise ValueError(f"all scenarios of a batch must have the same number of robots, got {counts}")
             self._source = scenarios
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")

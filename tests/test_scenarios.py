@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+
+from vs_formation_env import FormationSim, get_scenario, random_field, random_field_sampler
+from vs_formation_env.scenarios import SPLITS, load_toml, polygon_formation
+
+
+def test_paper_scenarios_are_as_documented():
+    s1 = get_scenario("paper_set1")
+    assert s1.n_robots == 3 and s1.path_law == "P1" and s1.alpha == 1.0
+    assert [(o.x, o.y, o.r, o.R) for o in s1.obstacles] == [(-1, 0.2, 0.2, 0.3), (1, -1.9, 0.2, 0.3)]
+    s2 = get_scenario("paper_set2")
+    assert s2.path_law == "P2" and (1.0, -1.0, 0.5, 0.8) in [(o.x, o.y, o.r, o.R) for o in s2.obstacles]
+    assert get_scenario("paper_set2_p1").path_law == "P1"
+    for n in (2, 3, 4):
+        assert get_scenario(f"paper_set3_n{n}").n_robots == n
+    with pytest.raises(ValueError, match="n_robots must be one of 2, 3, 4"):
+        get_scenario("paper_set3", n_robots=5)
+
+
+def test_toml_round_trip(tmp_path):
+    sc = get_scenario("paper_set2", k=10.0)
+    path = tmp_path / "s.toml"
+    lines = [f'name = "{sc.name}"', f'path_law = "{sc.path_law}"', f"k = {sc.k}",
+             f"offsets = {[list(o) for o in sc.offsets]}", "[path]", 'kind = "paper_set1"']
+    for o in sc.obstacles:
+        lines += ["[[obstacles]]", f"x = {o.x}", f"y = {o.y}", f"r = {o.r}", f"R = {o.R}"]
+    path.write_text("\n".join(lines))
+    loaded = load_toml(path)
+    assert loaded.obstacles == sc.obstacles and loaded.offsets == sc.offsets and loaded.k == 10.0
+    np.testing.assert_array_equal(loaded.path.table, sc.path.table)
+    assert get_scenario(str(path)).name == sc.name
+
+
+@pytest.mark.parametrize("text, match", [
+    ("name = 'x'\noffsets = [[0, 0]]\n[path]\nkind = 'circle'\nradius = 1\nbogus = 2", "unknown keys"),
+    ("name = 'x'\noffsets = [[0, 0]]\ncolour = 3\n[path]\nkind = 'circle'", "unknown key\\(s\\) \\['colour'\\]"),
+    ("name = = 'x'", "not valid TOML"),
+    ("name = 'x'\n[path]\nkind = 'circle'", "missing required key 'offsets'"),
+])
+def test_bad_toml_files(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        load_toml(path)
+
+
+def test_missing_toml_file():
+    with pytest.raises(ValueError, match="cannot be read"):
+        load_toml("/nonexistent/x.toml")
+
+
+def test_random_fields_are_seeded_and_split():
+    a, b = random_field("medium", 7), random_field("medium", 7)
+    assert a.obstacles == b.obstacles and np.array_equal(a.path.table, b.path.table)
+    assert random_field("medium", 8).obstacles != a.obstacles
+    assert random_field("hard", 7).n_robots == 4
+    with pytest.raises(ValueError, match="seed must be an integer in \\[1000000, 1999999\\]"):
+        random_field("medium", 5, "test")
+    with pytest.raises(ValueError, match="seed must be an integer in \\[0, 999999\\]"):
+        random_field("medium", 1_000_000, "train")
+    assert SPLITS["train"][1] <= SPLITS["test"][0]
+    assert get_scenario("random_easy_test_1000003").meta["seed"] == 1_000_003
+
+
+@pytest.mark.parametrize("level", ["easy", "medium", "hard"])
+def test_random_fields_start_clear_of_every_obstacle(level):
+    sampler = random_field_sampler(level)
+    sim = FormationSim(sampler, n_envs=40)
+    rec = sim.reset(seed=0)
+    assert not rec.in_collision.any()
+    assert (rec.obstacle_clearance > 0.5).all()
+    assert all(len(sc.obstacles) >= 1 for sc in sim.scenarios)
+
+
+def test_polygon_formation():
+    pts = np.array(polygon_formation(6, 0.8))
+    np.testing.assert_allclose(np.hypot(*pts.T), 0.8)
+    assert pts[0] == pytest.approx((0.8, 0.0))

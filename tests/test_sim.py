@@ -1,0 +1,166 @@
+import numpy as np
+import pytest
+
+from vs_formation_env import C1Policy, FormationSim, Obstacle, get_scenario, random_field_sampler
+from vs_formation_env._jit import PARALLEL_MIN_BATCH
+
+from .conftest import single_obstacle_scenario
+
+
+def run(sim, steps, seed=3):
+    sim.reset(seed=seed)
+    pol = C1Policy()
+    pol.reset(sim)
+    out = []
+    for _ in range(steps):
+        rec = sim.step(pol.act(sim))
+        out.append((rec.pose.copy(), rec.robot.copy(), rec.env.copy()))
+    return out
+
+
+@pytest.mark.parametrize("batch", [5, PARALLEL_MIN_BATCH + 3])
+def test_batch_equals_separate_runs_bit_for_bit(batch):
+    sampler = random_field_sampler("medium", "train", init_pos_noise=0.05, init_heading_noise=0.1)
+    together = run(FormationSim(sampler, n_envs=batch), 150)
+    for b in (0, batch // 2, batch - 1):
+        alone = FormationSim(sampler, n_envs=1)
+        # env b of the batch was seeded with seed + b
+        alone_run = run(alone, 150, seed=3 + b)
+        for (p, r, e), (p1, r1, e1) in zip(together, alone_run):
+            np.testing.assert_array_equal(p[b], p1[0])
+            np.testing.assert_array_equal(r[b], r1[0])
+            np.testing.assert_array_equal(e[b], e1[0])
+
+
+def test_same_seed_same_rollout_different_seed_differs():
+    sampler = random_field_sampler("easy", "train", init_pos_noise=0.05)
+    a = run(FormationSim(sampler, n_envs=2), 50, seed=11)
+    b = run(FormationSim(sampler, n_envs=2), 50, seed=11)
+    c = run(FormationSim(sampler, n_envs=2), 50, seed=12)
+    np.testing.assert_array_equal(a[-1][0], b[-1][0])
+    assert not np.array_equal(a[-1][0], c[-1][0])
+
+
+def test_partial_reset_leaves_other_envs_alone():
+    sc = get_scenario("paper_set1")
+    sim = FormationSim(sc, n_envs=3)
+    ref = FormationSim(sc, n_envs=3)
+    for s in (sim, ref):
+        s.reset(seed=0)
+    act = np.tile([0.2, 0.1], (3, 3, 1))
+    for _ in range(20):
+        sim.step(act)
+        ref.step(act)
+    sim.reset(env_ids=[1])
+    np.testing.assert_array_equal(sim.pose[[0, 2]], ref.pose[[0, 2]])
+    assert sim.s[1] == 0.0 and sim.steps[1] == 0 and sim.steps[0] == 20
+    np.testing.assert_array_equal(sim.record.robot[[0, 2]], ref.record.robot[[0, 2]])
+
+
+def test_substeps_integrate_the_same_arcs():
+    sc = single_obstacle_scenario(Obstacle(3.0, 3.0, 0.2, 0.3))
+    fine = FormationSim(sc.replace(dt=0.1, substeps=10))
+    coarse = FormationSim(sc.replace(dt=0.01))
+    for s in (fine, coarse):
+        s.reset()
+    a = np.array([[[0.3, 0.7]]])
+    fine.step(a)
+    for _ in range(10):
+        coarse.step(a)
+    np.testing.assert_allclose(fine.pose, coarse.pose, atol=1e-13)
+    assert fine.s[0] == pytest.approx(coarse.s[0])
+    assert fine.t[0] == pytest.approx(0.1)
+
+
+def test_collision_inside_a_substep_is_caught():
+    # a robot that passes through an obstacle between two control instants
+    sc = single_obstacle_scenario(Obstacle(1.3, 0.0, 0.05, 0.06), dt=1.0, substeps=20)
+    sim = FormationSim(sc)
+    sim.reset(poses=[[(1.0, 0.0, 0.0)]])
+    rec = sim.step(np.array([[[0.6, 0.0]]]))  # ends at x = 1.6, beyond the obstacle
+    assert rec.collided[0, 0] and not rec.in_collision[0, 0]
+
+
+def test_actions_are_saturated_to_the_limits():
+    sc = get_scenario("paper_set1")
+    sim = FormationSim(sc)
+    sim.reset()
+    rec = sim.step(np.array([[[5.0, -9.0], [-5.0, 9.0], [0.1, 0.2]]]))
+    np.testing.assert_array_equal(rec.action[0], [[0.7, -3.0], [-0.7, 3.0], [0.1, 0.2]])
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.full((1, 3, 2), np.nan), "finite"),
+    (np.array([[[np.inf, 0.0]] * 3]), "finite"),
+    (np.zeros((1, 3, 3)), "shape"),
+    (np.zeros((2, 3, 2)), "shape"),
+])
+def test_bad_actions_raise_and_change_nothing(bad, match):
+    sim = FormationSim(get_scenario("paper_set1"))
+    clean = FormationSim(get_scenario("paper_set1"))
+    for s in (sim, clean):
+        s.reset(seed=0)
+        s.step(np.full((1, 3, 2), 0.1))
+    before = sim.record
+    with pytest.raises(ValueError, match=match):
+        sim.step(bad)
+    assert sim.record is before
+    a = np.full((1, 3, 2), 0.2)
+    np.testing.assert_array_equal(sim.step(a).robot, clean.step(a).robot)
+
+
+def test_robot_started_inside_an_obstacle_is_a_collision_on_reset_not_a_nan():
+    sc = single_obstacle_scenario(Obstacle(0.0, 0.0, 0.2, 0.3))
+    rec = FormationSim(sc).reset()
+    assert rec.in_collision[0, 0] and rec.collided[0, 0]
+    assert not np.isnan(rec.robot).any() and not np.isnan(rec.env).any()
+    assert np.isfinite(rec.gamma).all() and np.isfinite(rec.grad_gamma).all() and np.isfinite(rec.f_obj).all()
+
+
+def test_body_collision_model_inflates_radii():
+    ob = Obstacle(1.0, 0.3, 0.2, 0.3)  # centre 0.3 m from the robot at (1, 0)
+    paper = FormationSim(single_obstacle_scenario(ob)).reset(poses=[[(1.0, 0.0, 0.0)]])
+    body = FormationSim(single_obstacle_scenario(ob, collision_model="body")).reset(poses=[[(1.0, 0.0, 0.0)]])
+    assert not paper.in_collision[0, 0] and paper.gamma[0, 0] == 0.0
+    assert body.in_collision[0, 0]  # 0.3 < r + body = 0.375
+    assert paper.obstacle_clearance[0, 0] == pytest.approx(0.1)
+    assert paper.obstacle_body_clearance[0, 0] == pytest.approx(0.1 - 0.175)
+
+
+def test_robots_are_obstacles_for_each_other():
+    sc = single_obstacle_scenario(Obstacle(5.0, 5.0, 0.2, 0.3), offsets=((0.0, 0.0), (0.0, 1.0)))
+    rec = FormationSim(sc).reset(poses=[[(0.0, 0.0, 0.0), (0.25, 0.0, 0.0)]])
+    r, R = 0.175, 0.3
+    expected = ((0.25 ** 2 - R ** 2) / (0.25 ** 2 - r ** 2)) ** 2
+    np.testing.assert_allclose(rec.gamma_robots[0], [expected, expected])
+    assert rec.grad_gamma[0, 0, 0] > 0 > rec.grad_gamma[0, 1, 0]  # each pushed away from the other
+    assert rec.robot_clearance[0, 0] == pytest.approx(0.25 - 0.175)
+    assert rec.F[0] == pytest.approx(2 * expected)
+
+
+def test_structure_stops_at_the_path_end():
+    sc = get_scenario("paper_set1", path_law="time", dt=0.5)
+    sim = FormationSim(sc)
+    sim.reset()
+    for _ in range(60):
+        rec = sim.step(np.zeros((1, 3, 2)))
+    assert rec.s[0] == pytest.approx(sc.path.s_end) and rec.sdot[0] == 0.0 and rec.at_end[0]
+    np.testing.assert_array_equal(rec.desired_velocity, 0.0)
+
+
+def test_mismatched_robot_counts_are_rejected():
+    with pytest.raises(ValueError, match="robots"):
+        FormationSim([get_scenario("paper_set3_n2"), get_scenario("paper_set3_n4")])
+
+
+def test_reset_rejects_bad_arguments_and_changes_nothing():
+    sim = FormationSim(get_scenario("paper_set1"), n_envs=2)
+    sim.reset(seed=0)
+    before = sim.record
+    with pytest.raises(ValueError, match="env_ids"):
+        sim.reset(env_ids=[5])
+    with pytest.raises(ValueError, match="seed"):
+        sim.reset(seed=-1)
+    with pytest.raises(ValueError, match="poses"):
+        sim.reset(poses=np.zeros((2, 3, 2)))
+    assert sim.record is before
