@@ -15,6 +15,7 @@ law for ``s'`` is re-evaluated and collisions are checked.
 from __future__ import annotations
 
 import math
+import sys
 from typing import Callable, Sequence
 
 import numpy as np
@@ -391,6 +392,7 @@ class FormationSim:
         self.epochs = np.zeros(B, dtype=np.int64)  # resets of each env so far
         self.last_action = np.zeros((B, N, 2))
         self.record: StepRecord | None = None
+        self._spare: StepRecord | None = None
 
     # -- scenarios ------------------------------------------------------------------------
     def _scenario_for(self, b: int) -> Scenario:
@@ -491,9 +493,7 @@ class FormationSim:
         if not np.all(np.isfinite(a)):
             raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         a = np.ascontiguousarray(a)
-        rec = np.empty((self.n_envs, self.n_robots, N_ROBOT_COLS))
-        env = np.empty((self.n_envs, N_ENV_COLS))
-        collided = np.empty((self.n_envs, self.n_robots), dtype=np.bool_)
+        rec, env, collided = self._buffers()
         pick(_step_kernel, self.n_envs)(a, self.pose, self.s, self._tab, self._nseg, self._offsets, self._obst,
                                         self._nobst, self.params, self.record.env[:, E_SDOT].copy(),
                                         self.last_action, rec, env, collided)
@@ -502,6 +502,22 @@ class FormationSim:
         self.record = StepRecord(rec, env, self.pose.copy(), self.last_action.copy(), collided,
                                  self.t.copy(), self.steps.copy())
         return self.record
+
+    def _buffers(self):
+        """Arrays for the next record: the spare record's, if nobody else holds it or its arrays.
+
+        Fresh multi-megabyte arrays each step cost page faults at large B, so the
+        record before the current one is recycled -- but only when no reference
+        to it (or to any of its arrays) is left outside the simulator.
+        """
+        spare, self._spare = self._spare, self.record
+        if spare is not None and sys.getrefcount(spare) == 2 and all(
+                sys.getrefcount(arr) == 2 for arr in (spare.robot, spare.env, spare.collided)):
+            for arr in (spare.robot, spare.env, spare.collided):
+                arr.setflags(write=True)
+            return spare.robot, spare.env, spare.collided
+        return (np.empty((self.n_envs, self.n_robots, N_ROBOT_COLS)), np.empty((self.n_envs, N_ENV_COLS)),
+                np.empty((self.n_envs, self.n_robots), dtype=np.bool_))
 
     def _check_ids(self, env_ids) -> list[int]:
         if env_ids is None:
