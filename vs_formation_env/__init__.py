@@ -12,10 +12,27 @@ from .metrics import METRIC_NAMES, EpisodeMetrics
 from .rollout import rollout
 from .scenarios import SCENARIOS, get_scenario, random_field, random_field_sampler
 from .sim import FormationSim, StepRecord
+from .env import EnvOptions, FormationParallelEnv, env, parallel_env, raw_env
+from .policies import scripted_policy
 
 __version__ = "0.1.0"
 
+
+def _register() -> None:
+    import gymnasium
+    import pettingzoo
+
+    if "vs_formation_env/Formation-v0" not in gymnasium.registry:
+        gymnasium.register(id="vs_formation_env/Formation-v0", entry_point="vs_formation_env.gym_env:FormationGymEnv")
+    if "vs_formation_env/Formation-v0" not in pettingzoo.parallel_registry:
+        pettingzoo.register("parallel", "vs_formation_env/Formation-v0", "vs_formation_env.env:parallel_env")
+        pettingzoo.register("aec", "vs_formation_env/Formation-v0", "vs_formation_env.env:env")
+
+
+_register()
+
 __all__ = [
+    "EnvOptions", "FormationParallelEnv", "env", "parallel_env", "raw_env", "scripted_policy",
     "C1Gains", "C1Policy", "C2Gains", "C2Policy", "EpisodeMetrics", "FormationSim", "METRIC_NAMES",
     "Obstacle", "SCENARIOS", "Scenario", "StepRecord", "get_scenario", "random_field",
     "random_field_sampler", "rollout", "__version__",

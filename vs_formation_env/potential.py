@@ -43,3 +43,10 @@ def gamma_term(dx, dy, r, R):
     ratio = num / den
     coef = 4.0 * (R2 - r2) * num / (den * den * den)
     return ratio * ratio, coef * dx, coef * dy
+
+
+@jit
+def in_singular_region(d2, r):
+    """True where ``d^2 - r^2 <= SINGULAR_FLOOR r^2``: at (or within round-off of) the singular
+    radius, where :func:`gamma_term` is floored. This is a collision in the paper's model."""
+    return d2 - r * r <= SINGULAR_FLOOR * r * r

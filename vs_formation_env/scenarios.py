@@ -216,3 +216,14 @@ def get_scenario(name: str | Scenario, **overrides) -> Scenario:
         return random_field(parts[1], int(parts[3]), parts[2], **overrides)
     raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}, a .toml file, "
                      f"or random_<{'|'.join(LEVELS)}>_<train|test>_<seed>")
+
+
+def get_scenario_source(name, **overrides):
+    """A :class:`Scenario`, or for ``random_<level>_<split>`` a sampler drawing a new field per reset."""
+    if isinstance(name, str):
+        parts = name.split("_")
+        if len(parts) == 3 and parts[0] == "random" and parts[1] in LEVELS and parts[2] in SPLITS:
+            return random_field_sampler(parts[1], parts[2], **overrides)
+    if callable(name) and not isinstance(name, Scenario):
+        return name
+    return get_scenario(name, **overrides)

@@ -26,7 +26,7 @@ from .config import Scenario
 from .dynamics import arc_step, saturate
 from .formation import LAW_CODES, centre_frame, formation_error_term, path_rate, place_holder
 from .paths import ROW, path_eval
-from .potential import gamma_term
+from .potential import gamma_term, in_singular_region
 
 # ---- per-env parameter vector ------------------------------------------------------------
 (P_DT, P_SUBSTEPS, P_VMAX, P_WMAX, P_LAW, P_ALPHA, P_K, P_NORMALISED, P_INFLATE, P_BODY,
@@ -91,7 +91,7 @@ def _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, 
                 rec[b, k, R_CLEAR_ROB_BODY] = min(rec[b, k, R_CLEAR_ROB_BODY], d - 2.0 * body)
                 if d <= rR:
                     rec[b, k, R_ETA] = 1.0
-                if d <= rr:
+                if in_singular_region(dx * dx + dy * dy, rr):
                     rec[b, k, R_COLLIDED] = 1.0
     for i in range(n):
         xi, yi, thi = pose[b, i, 0], pose[b, i, 1], pose[b, i, 2]
@@ -108,7 +108,7 @@ def _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, 
             c_obs = min(c_obs, d - obst[b, m, 2])
             if d <= R_eff:
                 rec[b, i, R_ETA] = 1.0
-            if d <= r_eff:
+            if in_singular_region(dx * dx + dy * dy, r_eff):
                 rec[b, i, R_COLLIDED] = 1.0
         rec[b, i, R_GAMMA_OBS] = g_obs
         rec[b, i, R_CLEAR_OBS] = c_obs

@@ -1,0 +1,233 @@
+import gymnasium
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test, seed_test
+
+import vs_formation_env as vfe
+from vs_formation_env.observation import ObsLayout
+
+SHORT = dict(max_steps=60)
+CASES = [("paper_set1", {}), ("paper_set2", {"path_law": "P1"}), ("paper_set3_n2", {}), ("paper_set3_n4", {}),
+         ("random_easy_train", {}), ("random_hard_test_1000001", {"action_mode": "residual"})]
+
+
+def one_robot(**kw):
+    return vfe.parallel_env(vfe.Scenario(name="one", path={"kind": "circle", "radius": 2.0}, offsets=((0, 0),),
+                                         obstacles=((2.5, 0.0, 0.2, 0.3),), path_law="P2"), **kw)
+
+
+def six_robots(**kw):
+    from vs_formation_env.scenarios import polygon_formation
+    return vfe.parallel_env(vfe.get_scenario("paper_set1", offsets=polygon_formation(6, 0.8)), **kw)
+
+
+@pytest.mark.parametrize("name, kw", CASES)
+def test_parallel_api(name, kw):
+    parallel_api_test(vfe.parallel_env(name, **kw, **SHORT), num_cycles=80)
+
+
+@pytest.mark.parametrize("make", [one_robot, six_robots])
+def test_parallel_api_for_one_and_six_robots(make):
+    parallel_api_test(make(**SHORT), num_cycles=80)
+
+
+@pytest.mark.parametrize("name, kw", CASES[:3])
+def test_aec_api(name, kw):
+    api_test(vfe.env(name, **kw, **SHORT), num_cycles=80)
+
+
+def test_seed_tests():
+    parallel_seed_test(lambda: vfe.parallel_env("random_medium_train", init_pos_noise=0.05, **SHORT), num_cycles=40)
+    seed_test(lambda: vfe.env("random_easy_train", **SHORT), num_cycles=40)
+
+
+def test_render_test_and_frames_move():
+    render_test(lambda render_mode=None: vfe.env("paper_set1", render_mode=render_mode, **SHORT))
+    e = vfe.parallel_env("paper_set1", render_mode="rgb_array")
+    e.reset(seed=0)
+    f0 = e.render()
+    assert f0.dtype == np.uint8 and f0.ndim == 3 and f0.shape[2] == 3
+    assert f0.std() > 5  # not blank
+    for _ in range(150):
+        e.step({a: np.array([0.7, 0.0]) for a in e.agents})
+    f1 = e.render()
+    assert np.abs(f1.astype(int) - f0.astype(int)).sum() > 1000
+    e.close()
+
+
+def test_max_cycles_truncation():
+    e = vfe.parallel_env("paper_set1", max_steps=7)
+    e.reset(seed=0)
+    for k in range(7):
+        _, _, te, tr, _ = e.step({a: np.zeros(2) for a in e.agents})
+    assert all(tr.values()) and not any(te.values()) and e.agents == []
+    with pytest.raises(RuntimeError, match="after the episode ended"):
+        e.step({})
+
+
+def rollout(e, seed, policy=None, steps=400):
+    obs, infos = e.reset(seed=seed)
+    trace = [(obs, infos)]
+    pol = policy(e) if policy else None
+    for _ in range(steps):
+        if not e.agents:
+            break
+        acts = pol.act(obs) if pol else {a: np.array([0.3, 0.5 * np.sin(len(trace))]) for a in e.agents}
+        obs, r, te, tr, infos = e.step(acts)
+        trace.append((obs, r, te, tr, infos))
+    return trace
+
+
+def assert_same(a, b):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert_same(a[k], b[k])
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            assert_same(x, y)
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b)
+    else:
+        assert a == b
+
+
+def test_whole_episode_determinism_and_seed_dependence():
+    kw = dict(init_pos_noise=0.05, init_heading_noise=0.1)
+    t1 = rollout(vfe.parallel_env("random_medium_train", **kw), 5, steps=2000)
+    t2 = rollout(vfe.parallel_env("random_medium_train", **kw), 5, steps=2000)
+    assert_same(t1, t2)
+    t3 = rollout(vfe.parallel_env("random_medium_train", **kw), 6, steps=50)
+    assert not np.array_equal(t1[0][0]["robot_0"], t3[0][0]["robot_0"])
+
+
+def test_zero_residual_reproduces_c1_bit_for_bit():
+    c1 = rollout(vfe.parallel_env("paper_set1"), 0, lambda e: vfe.scripted_policy("c1", e), steps=4000)
+    res_env = vfe.parallel_env("paper_set1", action_mode="residual")
+    zero = rollout(res_env, 0, lambda e: type("Z", (), {"act": lambda self, o: {a: np.zeros(2) for a in e.agents}})(),
+                   steps=4000)
+    assert len(c1) == len(zero) and len(c1) > 3000
+    for x, y in zip(c1[1:], zero[1:]):
+        assert_same(x[1:], y[1:])  # rewards, terminations, truncations, infos
+        # observations differ only in the last-action slot (residual actions are not physical)
+        assert_same(x[0], y[0])
+
+
+def test_standing_still_scores_worse_than_c1():
+    c1 = rollout(vfe.parallel_env("paper_set1"), 0, lambda e: vfe.scripted_policy("c1", e), steps=6000)
+    still = rollout(vfe.parallel_env("paper_set1"), 0, None, steps=1)
+    e = vfe.parallel_env("paper_set1")
+    e.reset(seed=0)
+    ret_still = 0.0
+    while e.agents:
+        _, r, _, _, _ = e.step({a: np.zeros(2) for a in e.agents})
+        ret_still += sum(r.values())
+    ret_c1 = sum(sum(step[1].values()) for step in c1[1:])
+    assert ret_c1 > ret_still + 1.0
+    assert still  # the helper ran
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"robot_0": [np.nan, 0.0], "robot_1": [0, 0], "robot_2": [0, 0]}, "finite"),
+    ({"robot_0": [np.inf, 0.0], "robot_1": [0, 0], "robot_2": [0, 0]}, "finite"),
+    ({"robot_0": [0.0, 0.0, 0.0], "robot_1": [0, 0], "robot_2": [0, 0]}, "shape"),
+    ({"robot_0": [0, 0], "robot_1": [0, 0]}, "missing \\['robot_2'\\]"),
+    ({"robot_0": [0, 0], "robot_1": [0, 0], "robot_2": [0, 0], "robot_9": [0, 0]}, "unknown \\['robot_9'\\]"),
+    ([0, 0], "dict"),
+])
+def test_bad_actions_raise_and_leave_the_env_unchanged(bad, match):
+    e, clean = vfe.parallel_env("paper_set1"), vfe.parallel_env("paper_set1")
+    good = {a: np.array([0.2, 0.1]) for a in e.possible_agents}
+    for x in (e, clean):
+        x.reset(seed=0)
+        x.step(good)
+    with pytest.raises(ValueError, match=match):
+        e.step(bad)
+    assert_same(e.step(good), clean.step(good))
+
+
+def test_out_of_range_actions_are_clipped():
+    e = vfe.parallel_env("paper_set1")
+    e.reset(seed=0)
+    _, _, _, _, info = e.step({a: np.array([9.0, -9.0]) for a in e.agents})
+    obs = e._obs_dict()["robot_0"]
+    sl = ObsLayout().slices["last_action"]
+    np.testing.assert_allclose(obs[sl], [0.7, -3.0], rtol=1e-6)
+
+
+def test_bad_constructor_and_reset_arguments():
+    with pytest.raises(ValueError, match="unknown key\\(s\\) \\['dtt'\\]; valid keys: .*action_mode"):
+        vfe.parallel_env("paper_set1", dtt=0.1)
+    with pytest.raises(ValueError, match="action_mode must be one of"):
+        vfe.parallel_env("paper_set1", action_mode="torque")
+    with pytest.raises(ValueError, match="render_mode must be one of"):
+        vfe.parallel_env("paper_set1", render_mode="ascii")
+    e = vfe.parallel_env("paper_set1")
+    with pytest.raises(ValueError, match="reset options must be a dict"):
+        e.reset(options=[1])
+    with pytest.raises(ValueError, match="poses must be a finite array of shape \\(1, 3, 3\\)"):
+        e.reset(options={"poses": np.zeros((3, 2))})
+    obs, info = e.reset(options={"poses": [(0, 0, 0), (1, 0, 0), (0, 1, 0)]})
+    np.testing.assert_array_equal(info["robot_1"]["pose"], (1, 0, 0))
+    with pytest.raises(ValueError, match="seed"):
+        e.reset(seed=-4)
+
+
+def test_observation_layout_is_one_definition():
+    lay = ObsLayout()
+    sl = lay.slices
+    assert sl["obstacles"].start == 16 and lay.size == 16 + 6 * 4 + 6 * 3
+    assert ObsLayout(include_c1_action=True).size == lay.size + 2
+    e = vfe.parallel_env("paper_set1", include_c1_action=True)
+    obs, _ = e.reset(seed=0)
+    base = e.baseline_actions()
+    np.testing.assert_allclose(obs["robot_1"][ObsLayout(include_c1_action=True).slices["c1_action"]],
+                               base["robot_1"], rtol=1e-6)
+    # the robot's place-holder error: the start is on the place-holder
+    np.testing.assert_allclose(obs["robot_0"][sl["formation_error"]], [0, 0, 0, 1], atol=1e-6)
+
+
+def test_info_holds_the_documented_keys():
+    e = vfe.parallel_env("paper_set1")
+    _, infos = e.reset(seed=0)
+    for key in ("pose", "desired_pose", "reference_pose", "gamma", "formation_error", "tracking_term",
+                "obstacle_clearance", "robot_clearance", "collided", "team"):
+        assert key in infos["robot_0"]
+    assert set(infos["robot_0"]["team"]) >= {"f_obj", "V", "F", "s", "sdot"}
+
+
+@pytest.mark.parametrize("name, kw", [("paper_set1", {}), ("paper_set3_n4", {"action_mode": "residual"})])
+def test_gymnasium_env_checks(name, kw):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    e = gymnasium.make("vs_formation_env/Formation-v0", scenario=name, **kw, **SHORT)
+    check_env(e.unwrapped, skip_render_check=True)
+    sb3_check_env(e.unwrapped, warn=True)
+    obs, _ = e.reset(seed=0)
+    assert e.observation_space.contains(obs)
+
+
+def test_gymnasium_zero_residual_is_c1_and_team_reward_is_the_sum():
+    g = gymnasium.make("vs_formation_env/Formation-v0", action_mode="residual", max_steps=300)
+    p = vfe.parallel_env("paper_set1", max_steps=300)
+    g.reset(seed=0)
+    p.reset(seed=0)
+    pol = vfe.scripted_policy("c1", p)
+    for _ in range(300):
+        _, rg, tg, trg, _ = g.step(np.zeros(6, dtype=np.float32))
+        _, rp, _, _, _ = p.step(pol.act(None))
+        assert rg == pytest.approx(sum(rp.values()), rel=1e-12)
+    assert trg
+
+
+def test_c2_scripted_policy_runs_on_the_dicts():
+    e = vfe.parallel_env("paper_set1", terminate_on_collision=True)
+    obs, _ = e.reset(seed=0)
+    pol = vfe.scripted_policy("c2", e)
+    collided = False
+    while e.agents:
+        obs, r, te, tr, info = e.step(pol.act(obs))
+        collided = collided or any(te.values())
+    assert collided  # C2 ignores obstacles (the paper's point)

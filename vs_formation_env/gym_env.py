@@ -1,0 +1,86 @@
+"""The registered Gymnasium env: the whole team as one centralised agent.
+
+``gymnasium.make("vs_formation_env/Formation-v0", scenario="paper_set1", **overrides)``
+after ``import vs_formation_env``.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from .env import FormationParallelEnv
+
+
+class FormationGymEnv(gymnasium.Env):
+    """Centralised formation control: joint observation, joint action.
+
+    ## Observation space
+    The N robots' observations (see :class:`FormationParallelEnv`) concatenated
+    in agent order: ``Box`` of ``N * ObsLayout.size`` float32.
+
+    ## Action space
+    ``Box(-1, 1, (2N,))``, robot i's ``(v, w)`` at ``[2i, 2i+1]``. Absolute mode:
+    the action times ``(v_max, w_max)``. Residual mode: the residual of the
+    ParallelEnv (a zero action reproduces C1).
+
+    ## Rewards
+    The sum of the robots' rewards (the team reward).
+
+    ## Episode end
+    As the ParallelEnv: termination on collision, truncation after the settle
+    time at the path's end or at the time limit (the env truncates itself, so
+    its registration sets no ``max_episode_steps``; ``env.unwrapped.max_episode_steps``
+    tells the limit in force).
+
+    ## Version History
+    * v0: initial release.
+
+    >>> import gymnasium, vs_formation_env
+    >>> env = gymnasium.make("vs_formation_env/Formation-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs.shape, env.action_space.shape
+    ((174,), (6,))
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(self, scenario="paper_set1", render_mode: str | None = None, **overrides):
+        self.par = FormationParallelEnv(scenario, render_mode=render_mode, **overrides)
+        self.render_mode = render_mode
+        agents = self.par.possible_agents
+        box = self.par.observation_space(agents[0])
+        n = len(agents)
+        self.observation_space = spaces.Box(np.tile(box.low, n), np.tile(box.high, n), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
+        self._scale = np.array([self.par._v_max, self.par._w_max])
+        self.max_episode_steps = int(self.par.core.step_limits()[0])
+
+    def _joint(self, obs: dict) -> np.ndarray:
+        return np.concatenate([obs[a] for a in self.par.possible_agents])
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        obs, infos = self.par.reset(seed=seed, options=options)
+        return self._joint(obs), {"agents": infos}
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        n = len(self.par.possible_agents)
+        if a.shape != (2 * n,):
+            raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action must be finite (found NaN or inf)")
+        a = np.clip(a, -1.0, 1.0).reshape(n, 2)
+        if self.par.options.action_mode == "absolute":
+            a = a * self._scale
+        obs, rew, term, trunc, infos = self.par.step({ag: a[i] for i, ag in enumerate(self.par.possible_agents)})
+        agent0 = self.par.possible_agents[0]
+        return self._joint(obs), float(sum(rew.values())), term[agent0], trunc[agent0], {"agents": infos}
+
+    def render(self):
+        return self.par.render()
+
+    def close(self):
+        self.par.close()

@@ -1,0 +1,207 @@
+"""The per-robot observation: its layout (named slices, defined once) and its batched builder.
+
+Every robot sees a vector of the same size whatever N, so one shared policy
+serves all robots. All positions are in the robot's own frame (x ahead,
+y to the left). Values are clipped into the documented bounds, so an
+observation is always inside its Box (and never NaN).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import prange
+
+from ._jit import jit, jit_parallel, pick
+from .dynamics import saturate as _clip
+from .potential import gamma_term
+from .sim import (E_S, E_SDOT, P_INFLATE, P_ROBOT_BIG_R, P_ROBOT_R, P_S_END, P_VMAX, P_WMAX, R_VD, R_WD,
+                  R_XI_TH, R_XI_X, R_XI_Y, FormationSim, StepRecord)
+
+#: Positions and errors are clipped to +-POS_RANGE m.
+POS_RANGE = 10.0
+#: Velocities are clipped to +-VEL_FACTOR times the robot's limit.
+VEL_FACTOR = 10.0
+#: Radii are clipped to [0, RADIUS_RANGE] m.
+RADIUS_RANGE = 10.0
+
+_NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "r", "R", "gamma", "mask")
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Where each quantity sits in a robot's observation vector.
+
+    :param k_obstacles: the K nearest obstacles listed (zero-padded, with a mask).
+    :param k_robots: the K nearest other robots listed.
+    :param include_c1_action: append the scripted C1 action for this robot.
+    :param gamma_cap: the cap on the Gamma entries.
+    """
+
+    k_obstacles: int = 4
+    k_robots: int = 3
+    include_c1_action: bool = False
+    gamma_cap: float = 10.0
+
+    @property
+    def slices(self) -> dict:
+        """Name -> slice into the vector, in order."""
+        sizes = [("formation_error", 4), ("reference_error", 4), ("desired_velocity", 2),
+                 ("reference_velocity", 2), ("last_action", 2), ("progress", 1), ("sdot", 1),
+                 ("obstacles", 6 * self.k_obstacles), ("robots", 6 * self.k_robots)]
+        if self.include_c1_action:
+            sizes.append(("c1_action", 2))
+        out, at = {}, 0
+        for name, n in sizes:
+            out[name] = slice(at, at + n)
+            at += n
+        return out
+
+    @property
+    def size(self) -> int:
+        return list(self.slices.values())[-1].stop
+
+    def bounds(self, v_max: float, w_max: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` float32 arrays of the observation Box for these robot limits."""
+        lo, hi = np.zeros(self.size, np.float32), np.zeros(self.size, np.float32)
+        sl = self.slices
+
+        def put(name, low, high):
+            lo[sl[name]], hi[sl[name]] = low, high
+
+        err = np.array([POS_RANGE, POS_RANGE, 1.0, 1.0])
+        put("formation_error", -err, err)
+        put("reference_error", -err, err)
+        vel = VEL_FACTOR * np.array([v_max, w_max])
+        put("desired_velocity", -vel, vel)
+        put("reference_velocity", -vel, vel)
+        put("last_action", -np.array([v_max, w_max]), np.array([v_max, w_max]))
+        put("progress", 0.0, 1.0)
+        put("sdot", -1.0, 1.0)
+        neighbour_lo = np.tile([-POS_RANGE, -POS_RANGE, 0.0, 0.0, 0.0, 0.0], self.k_obstacles + self.k_robots)
+        neighbour_hi = np.tile([POS_RANGE, POS_RANGE, RADIUS_RANGE, RADIUS_RANGE, self.gamma_cap, 1.0],
+                               self.k_obstacles + self.k_robots)
+        lo[sl["obstacles"].start:sl["robots"].stop] = neighbour_lo
+        hi[sl["obstacles"].start:sl["robots"].stop] = neighbour_hi
+        if self.include_c1_action:
+            put("c1_action", -np.array([v_max, w_max]), np.array([v_max, w_max]))
+        return lo, hi
+
+    def table(self) -> list[tuple]:
+        """Rows ``(index range, name, meaning, unit, low, high)`` for the docs."""
+        meanings = {
+            "formation_error": ("xi_x, xi_y (eq. 15), sin xi_th, cos xi_th: place-holder minus robot", "m, m, -, -"),
+            "reference_error": ("e_x, e_y (eq. 22), sin e_th, cos e_th: C1 reference minus robot", "m, m, -, -"),
+            "desired_velocity": ("v_d, w_d of the place-holder (eq. 4)", "m/s, rad/s"),
+            "reference_velocity": ("v_r, w_r of the C1 reference (eq. 11)", "m/s, rad/s"),
+            "last_action": ("the (v, w) applied at the last step (saturated)", "m/s, rad/s"),
+            "progress": ("s / s_end", "-"),
+            "sdot": ("s' of the path law (eqs. 17, 21)", "-"),
+            "obstacles": (f"K = {self.k_obstacles} nearest obstacles, each (x, y, r, R, min(Gamma, cap), mask)",
+                          "m, m, m, m, -, -"),
+            "robots": (f"K = {self.k_robots} nearest other robots, each (x, y, r, R, min(Gamma, cap), mask)",
+                       "m, m, m, m, -, -"),
+            "c1_action": ("the scripted C1 action for this robot (option)", "m/s, rad/s"),
+        }
+        lo, hi = self.bounds(1.0, 1.0)
+        rows = []
+        for name, sl in self.slices.items():
+            meaning, unit = meanings[name]
+            rows.append((f"{sl.start}-{sl.stop - 1}", name, meaning, unit))
+        return rows
+
+
+@jit
+def _neighbour(o, at, c, s, ox, oy, r, R, gamma_cap):
+    """Write one neighbour (relative position ``(ox, oy)`` in the world frame) at ``o[at:at+6]``."""
+    o[at] = _clip(c * ox + s * oy, POS_RANGE)
+    o[at + 1] = _clip(-s * ox + c * oy, POS_RANGE)
+    o[at + 2] = min(r, RADIUS_RANGE)
+    o[at + 3] = min(R, RADIUS_RANGE)
+    o[at + 4] = min(gamma_term(-ox, -oy, r, R)[0], gamma_cap)
+    o[at + 5] = 1.0
+
+
+@jit_parallel
+def _obs_kernel(pose, rec, env, params, obst, nobst, ref, last_action, c1_action, k_obs, k_rob, gamma_cap,
+                include_c1, out):
+    B, n = pose.shape[0], pose.shape[1]
+    for b in prange(B):
+        vmax, wmax = params[b, P_VMAX], params[b, P_WMAX]
+        infl = params[b, P_INFLATE]
+        m_count = nobst[b]
+        for i in range(n):
+            o = out[b, i]
+            x, y, th = pose[b, i, 0], pose[b, i, 1], pose[b, i, 2]
+            c, s = math.cos(th), math.sin(th)
+            o[0] = _clip(rec[b, i, R_XI_X], POS_RANGE)
+            o[1] = _clip(rec[b, i, R_XI_Y], POS_RANGE)
+            o[2], o[3] = math.sin(rec[b, i, R_XI_TH]), math.cos(rec[b, i, R_XI_TH])
+            dx, dy = ref[b, i, 0] - x, ref[b, i, 1] - y
+            o[4] = _clip(c * dx + s * dy, POS_RANGE)
+            o[5] = _clip(-s * dx + c * dy, POS_RANGE)
+            eth = ref[b, i, 2] - th
+            o[6], o[7] = math.sin(eth), math.cos(eth)
+            o[8] = _clip(rec[b, i, R_VD], VEL_FACTOR * vmax)
+            o[9] = _clip(rec[b, i, R_WD], VEL_FACTOR * wmax)
+            o[10] = _clip(ref[b, i, 3], VEL_FACTOR * vmax)
+            o[11] = _clip(ref[b, i, 4], VEL_FACTOR * wmax)
+            o[12] = _clip(last_action[b, i, 0], vmax)
+            o[13] = _clip(last_action[b, i, 1], wmax)
+            o[14] = min(max(env[b, E_S] / params[b, P_S_END], 0.0), 1.0)
+            o[15] = _clip(env[b, E_SDOT], 1.0)
+            at = 16
+            # K nearest obstacles, by centre distance
+            used = np.zeros(max(m_count, 1), dtype=np.bool_)
+            for k in range(k_obs):
+                best, best_d = -1, np.inf
+                for m in range(m_count):
+                    if not used[m]:
+                        d2 = (obst[b, m, 0] - x) ** 2 + (obst[b, m, 1] - y) ** 2
+                        if d2 < best_d:
+                            best, best_d = m, d2
+                if best < 0:
+                    for f in range(6):
+                        o[at + f] = 0.0
+                else:
+                    used[best] = True
+                    ox, oy = obst[b, best, 0] - x, obst[b, best, 1] - y
+                    r_eff, R_eff = obst[b, best, 2] + infl, obst[b, best, 3] + infl
+                    _neighbour(o, at, c, s, ox, oy, r_eff, R_eff, gamma_cap)
+                at += 6
+            usedr = np.zeros(n, dtype=np.bool_)
+            usedr[i] = True
+            rr, rR = params[b, P_ROBOT_R] + infl, params[b, P_ROBOT_BIG_R] + infl
+            for k in range(k_rob):
+                best, best_d = -1, np.inf
+                for j in range(n):
+                    if not usedr[j]:
+                        d2 = (pose[b, j, 0] - x) ** 2 + (pose[b, j, 1] - y) ** 2
+                        if d2 < best_d:
+                            best, best_d = j, d2
+                if best < 0:
+                    for f in range(6):
+                        o[at + f] = 0.0
+                else:
+                    usedr[best] = True
+                    _neighbour(o, at, c, s, pose[b, best, 0] - x, pose[b, best, 1] - y, rr, rR, gamma_cap)
+                at += 6
+            if include_c1:
+                o[at] = _clip(c1_action[b, i, 0], vmax)
+                o[at + 1] = _clip(c1_action[b, i, 1], wmax)
+
+
+def build_observations(sim: FormationSim, record: StepRecord, reference: np.ndarray, c1_action: np.ndarray,
+                       layout: ObsLayout) -> np.ndarray:
+    """Observations ``(B, N, layout.size)`` float32 for the simulator's current state.
+
+    :param reference: ``(B, N, 5)`` C1 reference ``(x_r, y_r, th_r, v_r, w_r)``.
+    :param c1_action: ``(B, N, 2)`` the scripted action (read only with ``include_c1_action``).
+    """
+    out = np.empty((sim.n_envs, sim.n_robots, layout.size), dtype=np.float32)
+    pick(_obs_kernel, sim.n_envs)(record.pose, record.robot, record.env, sim.params, sim._obst, sim._nobst,
+                                  reference, record.action, c1_action, layout.k_obstacles, layout.k_robots,
+                                  layout.gamma_cap, layout.include_c1_action, out)
+    return out

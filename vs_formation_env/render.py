@@ -1,0 +1,99 @@
+"""Drawing with matplotlib (imported only here, only when rendering); reads a snapshot, never changes state.
+
+A fixed camera over the scenario's workspace: the centre path (the part
+travelled darker), obstacles with their detection rings, the robots with
+heading and body radius, their place-holders, the formation polygon and the
+C1 reference points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _pyplot(backend: str | None = None):
+    try:
+        import matplotlib
+    except ImportError:
+        raise ImportError('rendering needs matplotlib: pip install "vs-formation-env[plot]"') from None
+    if backend is not None:
+        matplotlib.use(backend)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+class Renderer:
+    """Draws env ``b`` of a simulator; ``mode`` is ``"rgb_array"`` or ``"human"``."""
+
+    def __init__(self, scenario, mode: str = "rgb_array", size_px: int = 480):
+        self.mode = mode
+        plt = _pyplot(None if mode == "human" else "Agg")
+        self.plt = plt
+        dpi = 80
+        self.fig = plt.figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
+        self.ax = self.fig.add_axes([0.0, 0.0, 1.0, 1.0])
+        self.scenario = scenario
+        self.path_pts = scenario.path.points(400)
+
+    def draw(self, sim, reference: np.ndarray, b: int = 0):
+        from matplotlib.patches import Circle, Polygon
+
+        ax, sc = self.ax, sim.scenarios[b]
+        ax.clear()
+        x0, x1, y0, y1 = sc.bounds
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        pts = sc.path.points(400)
+        ax.plot(pts[:, 0], pts[:, 1], color="0.75", lw=1.5)
+        done = pts[: int(399 * min(sim.s[b] / sc.path.s_end, 1.0)) + 1]
+        ax.plot(done[:, 0], done[:, 1], color="0.35", lw=2.0)
+        for x, y, r, R in sim.obstacles(b):
+            ax.add_patch(Circle((x, y), R, fill=False, ls="--", color="tab:red", alpha=0.6))
+            ax.add_patch(Circle((x, y), r, color="tab:red", alpha=0.8))
+        rec = sim.record
+        desired = rec.desired_pose[b]
+        if len(desired) >= 3:
+            ax.add_patch(Polygon(desired[:, :2], closed=True, fill=False, color="tab:green", alpha=0.5))
+        ax.scatter(desired[:, 0], desired[:, 1], marker="x", color="tab:green", s=40, zorder=3)
+        ax.scatter(reference[b, :, 0], reference[b, :, 1], marker="+", color="tab:orange", s=40, zorder=3)
+        for x, y, th in rec.pose[b]:
+            ax.add_patch(Circle((x, y), sc.body_radius, color="tab:blue", alpha=0.6, zorder=4))
+            ax.plot([x, x + 1.3 * sc.body_radius * np.cos(th)], [y, y + 1.3 * sc.body_radius * np.sin(th)],
+                    color="k", lw=2, zorder=5)
+        ax.text(0.02, 0.97, f"t = {rec.t[b]:.2f} s   s = {rec.s[b]:.2f}", transform=ax.transAxes, va="top")
+        self.fig.canvas.draw()
+        if self.mode == "human":
+            self.plt.pause(0.001)
+            return None
+        buf = np.asarray(self.fig.canvas.buffer_rgba())
+        return buf[:, :, :3].copy()
+
+    def close(self):
+        self.plt.close(self.fig)
+
+
+def save_animation(frames, path: str, fps: int = 20) -> None:
+    """Write rgb frames to a GIF or MP4 (by extension), via a temporary file and a rename."""
+    import os
+
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise ImportError('writing animations needs imageio: pip install "vs-formation-env[plot]"') from None
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".gif", ".mp4"):
+        raise ValueError(f"animation path must end in .gif or .mp4, got {path!r}")
+    tmp = f"{path}.tmp{ext}"
+    try:
+        if ext == ".gif":
+            imageio.mimsave(tmp, list(frames), duration=1.0 / fps, loop=0)
+        else:
+            imageio.mimsave(tmp, list(frames), fps=fps)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
