@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from vs_formation_env import Obstacle, Scenario
-from vs_formation_env import paths
+from vs_formation_env import Obstacle, Scenario, paths
 
 
 @pytest.fixture

@@ -2,8 +2,7 @@ import math
 
 import pytest
 
-from vs_formation_env import Obstacle, Scenario, get_scenario
-from vs_formation_env import paths
+from vs_formation_env import Obstacle, Scenario, get_scenario, paths
 
 BASE = dict(name="t", path=paths.line((0, 0), (1, 0)), offsets=((0.0, 0.0),))
 

@@ -3,8 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from vs_formation_env import C1Gains, C1Policy, C2Policy, FormationSim, Obstacle, Scenario
-from vs_formation_env import paths
+from vs_formation_env import C1Gains, C1Policy, C2Policy, FormationSim, Obstacle, Scenario, paths
 from vs_formation_env.controllers import REF_V, REF_W, body_error, tracking_law
 
 from .conftest import single_obstacle_scenario

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 
 from vs_formation_env import paths
-from vs_formation_env.formation import (LAW_P1, LAW_P2, LAW_TIME, centre_frame, formation_error_term, path_rate,
-                                        place_holder)
+from vs_formation_env.formation import (
+    LAW_P1,
+    LAW_P2,
+    LAW_TIME,
+    centre_frame,
+    formation_error_term,
+    path_rate,
+    place_holder,
+)
 
 
 def holder(path, s, lx, ly, sdot=1.0):

@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from vs_formation_env import FormationSim, Scenario, rollout
-from vs_formation_env import paths
+from vs_formation_env import FormationSim, Scenario, paths, rollout
 
 
 class Constant:

@@ -8,12 +8,12 @@ baseline policy.
 
 from .config import Obstacle, Scenario
 from .controllers import C1Gains, C1Policy, C2Gains, C2Policy
+from .env import EnvOptions, FormationParallelEnv, env, parallel_env, raw_env
 from .metrics import METRIC_NAMES, EpisodeMetrics
+from .policies import scripted_policy
 from .rollout import rollout
 from .scenarios import SCENARIOS, get_scenario, random_field, random_field_sampler
 from .sim import FormationSim, StepRecord
-from .env import EnvOptions, FormationParallelEnv, env, parallel_env, raw_env
-from .policies import scripted_policy
 
 __version__ = "0.1.0"
 

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -88,7 +89,7 @@ class Obstacle:
         object.__setattr__(self, "R", R)
 
     @classmethod
-    def from_value(cls, value: Any, where: str = "obstacle") -> "Obstacle":
+    def from_value(cls, value: Any, where: str = "obstacle") -> Obstacle:
         """From an Obstacle, a mapping ``{x, y, r, R}`` or a sequence ``(x, y, r, R)``."""
         if isinstance(value, Obstacle):
             return value
@@ -224,13 +225,13 @@ class Scenario:
         return (mid[0] - span, mid[0] + span, mid[1] - span, mid[1] + span)
 
     # -- construction ---------------------------------------------------------------------
-    def replace(self, **changes) -> "Scenario":
+    def replace(self, **changes) -> Scenario:
         """A copy with ``changes``; unknown names are rejected with the valid ones listed."""
         reject_unknown("Scenario", changes, FIELD_NAMES)
         return dataclasses.replace(self, **changes)
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "Scenario":
+    def from_dict(cls, data: Mapping) -> Scenario:
         """From a plain mapping (e.g. a parsed TOML file); unknown keys are rejected."""
         if not isinstance(data, Mapping):
             raise ValueError(f"a scenario must be a table, got {type(data).__name__}")

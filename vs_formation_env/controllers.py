@@ -35,8 +35,26 @@ from numba import prange
 from ._jit import jit, jit_parallel, pick
 from .config import check_number
 from .dynamics import arc_step, saturate, wrap_angle
-from .sim import (E_TH0, E_VX0, E_VY0, E_W0, E_X0, E_Y0, P_DT, P_VMAX, P_WMAX, R_ETA, R_GX, R_GY, R_THD,
-                  R_VD, R_WD, R_XD, R_YD, FormationSim)
+from .sim import (
+    E_TH0,
+    E_VX0,
+    E_VY0,
+    E_W0,
+    E_X0,
+    E_Y0,
+    P_DT,
+    P_VMAX,
+    P_WMAX,
+    R_ETA,
+    R_GX,
+    R_GY,
+    R_THD,
+    R_VD,
+    R_WD,
+    R_XD,
+    R_YD,
+    FormationSim,
+)
 
 # columns of a policy's reference array
 REF_X, REF_Y, REF_TH, REF_V, REF_W = range(5)

@@ -100,6 +100,8 @@ class FormationCore:
     def reset(self, seed=None, env_ids=None, poses=None):
         rec = self.sim.reset(seed=seed, env_ids=env_ids, poses=poses)
         self.c1.reset(self.sim, env_ids)
+        self._limits = self._step_limits()
+        self._settle = np.array([sc.settle_time for sc in self.sim.scenarios])
         self.base = self.c1.act(self.sim)
         return rec
 
@@ -131,6 +133,9 @@ class FormationCore:
 
     def step_limits(self) -> np.ndarray:
         """``(B,)`` the step at which each env is truncated."""
+        return self._limits if hasattr(self, "_limits") else self._step_limits()
+
+    def _step_limits(self) -> np.ndarray:
         if self.options.max_steps is not None:
             return np.full(self.sim.n_envs, self.options.max_steps)
         return np.array([int(np.ceil(sc.episode_time_limit / sc.dt - 1e-9)) for sc in self.sim.scenarios])
@@ -138,10 +143,9 @@ class FormationCore:
     def episode_end(self, rec, reached_at):
         """``(terminated, truncated)`` per env after a step."""
         terminated = rec.collided.any(axis=1) if self.options.terminate_on_collision else np.zeros(len(rec.t), bool)
-        settle = np.array([sc.settle_time for sc in self.sim.scenarios])
         with np.errstate(invalid="ignore"):
-            settled = rec.t - reached_at >= settle - 1e-9
-        truncated = (settled | (self.sim.steps >= self.step_limits())) & ~terminated
+            settled = rec.t - reached_at >= self._settle - 1e-9
+        truncated = (settled | (self.sim.steps >= self._limits)) & ~terminated
         return terminated, truncated
 
 
@@ -238,11 +242,11 @@ class FormationParallelEnv(ParallelEnv):
     def scenario(self) -> Scenario:
         return self.core.sim.scenarios[0]
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one space object per agent, as PettingZoo expects
+    @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo expects
     def observation_space(self, agent):
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent):
         return self._act_space
 

@@ -17,8 +17,23 @@ from numba import prange
 from ._jit import jit, jit_parallel, pick
 from .dynamics import saturate as _clip
 from .potential import gamma_term
-from .sim import (E_S, E_SDOT, P_INFLATE, P_ROBOT_BIG_R, P_ROBOT_R, P_S_END, P_VMAX, P_WMAX, R_VD, R_WD,
-                  R_XI_TH, R_XI_X, R_XI_Y, FormationSim, StepRecord)
+from .sim import (
+    E_S,
+    E_SDOT,
+    P_INFLATE,
+    P_ROBOT_BIG_R,
+    P_ROBOT_R,
+    P_S_END,
+    P_VMAX,
+    P_WMAX,
+    R_VD,
+    R_WD,
+    R_XI_TH,
+    R_XI_X,
+    R_XI_Y,
+    FormationSim,
+    StepRecord,
+)
 
 #: Positions and errors are clipped to +-POS_RANGE m.
 POS_RANGE = 10.0

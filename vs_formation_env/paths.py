@@ -23,8 +23,8 @@ extended; the simulator clamps ``s`` to ``[0, s_end]`` in any case.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 

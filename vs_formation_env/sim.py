@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numba import prange
@@ -333,7 +333,7 @@ class StepRecord:
         """``(x0', y0', th0')``: time derivatives at the current ``s'``, ``(B, 3)``."""
         return self.env[:, E_VX0:E_W0 + 1]
 
-    def copy(self) -> "StepRecord":
+    def copy(self) -> StepRecord:
         return StepRecord(*(a.copy() for a in (self.robot, self.env, self.pose, self.action,
                                                  self.collided, self.t, self.steps)))
 
