@@ -6,7 +6,7 @@ Scenario: ``paper_set1`` (N = 3 robots, 2 obstacles) with a third obstacle
 added on the path so that three obstacles are in play. One env-step is one
 control period: ``C1Policy.act`` plus ``FormationSim.step``. Prints one line
 per batch size, ``B=4096: 1234567 env-steps/s``, the median of ``--repeats``
-timings (this machine's timings vary between repetitions).
+blocks, alternated with the peer's (this machine's speed drifts within seconds).
 
 Peer, in the same run: VMAS ``navigation`` (3 agents, CPU, zero actions), the
 batched multi-robot simulator of PEERS.md (``pip install -e ".[bench]"``;
@@ -18,7 +18,13 @@ not a like-for-like contest.
 from __future__ import annotations
 
 import argparse
+import os
 import time
+
+# Blocks of ours and of the peer alternate; OpenMP threads that spin-wait after their work
+# (torch's, and numba's omp layer) would steal the cores from the other side. Passive waiting,
+# set before either library loads, treats both the same.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np
 
@@ -33,60 +39,75 @@ def scenario():
     return sc.replace(name="bench", obstacles=sc.obstacles + (Obstacle(0.5, -0.3, 0.2, 0.3),))
 
 
-def closed_loop_rate(batch: int, steps: int, repeats: int = 3) -> float:
-    sim = FormationSim(scenario(), n_envs=batch)
-    policy = C1Policy()
-    sim.reset(seed=0)
-    policy.reset(sim)
-    for _ in range(5):  # warm-up (compilation happens on the first call)
-        sim.step(policy.act(sim))
-    rates = []
-    for _ in range(repeats):
+class ClosedLoop:
+    """Simulator + C1 at batch size B, timed in blocks."""
+
+    def __init__(self, batch: int):
+        self.batch = batch
+        self.sim = FormationSim(scenario(), n_envs=batch)
+        self.policy = C1Policy()
+        self.sim.reset(seed=0)
+        self.policy.reset(self.sim)
+        self.block(5)  # warm-up (compilation happens on the first call)
+
+    def block(self, steps: int) -> float:
         t0 = time.perf_counter()
         for _ in range(steps):
-            sim.step(policy.act(sim))
-        rates.append(batch * steps / (time.perf_counter() - t0))
-    return float(np.median(rates))
+            self.sim.step(self.policy.act(self.sim))
+        return self.batch * steps / (time.perf_counter() - t0)
 
 
-def vmas_rate(batch: int, steps: int, repeats: int = 3) -> float | None:
-    try:
+class VmasLoop:
+    """VMAS navigation with 3 agents at batch size B, zero actions."""
+
+    def __init__(self, batch: int):
         import torch
         import vmas
-    except ImportError:
-        return None
-    torch.set_num_threads(2)
-    env = vmas.make_env("navigation", num_envs=batch, device="cpu", continuous_actions=True, n_agents=3, seed=0)
-    env.reset()
-    actions = [torch.zeros(batch, 2) for _ in range(3)]
-    for _ in range(3):
-        env.step(actions)
-    rates = []
-    for _ in range(repeats):
+
+        torch.set_num_threads(2)
+        self.batch = batch
+        self.env = vmas.make_env("navigation", num_envs=batch, device="cpu", continuous_actions=True,
+                                 n_agents=3, seed=0)
+        self.env.reset()
+        self.actions = [torch.zeros(batch, 2) for _ in range(3)]
+        self.block(3)
+
+    def block(self, steps: int) -> float:
         t0 = time.perf_counter()
         for _ in range(steps):
-            env.step(actions)
-        rates.append(batch * steps / (time.perf_counter() - t0))
-    return float(np.median(rates))
+            self.env.step(self.actions)
+        return self.batch * steps / (time.perf_counter() - t0)
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=200, help="timed control steps per batch size")
+    ap.add_argument("--steps", type=int, default=100, help="timed control steps per block")
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 4096])
-    ap.add_argument("--repeats", type=int, default=3, help="timings per batch size (the median is shown)")
+    ap.add_argument("--repeats", type=int, default=5, help="blocks per batch size (medians are shown)")
     ap.add_argument("--no-peer", action="store_true", help="skip the VMAS comparison")
     args = ap.parse_args(argv)
+    try:
+        import vmas  # noqa: F401
+        have_peer = not args.no_peer
+    except ImportError:
+        have_peer = False
+        if not args.no_peer:
+            print('(VMAS not installed: pip install -e ".[bench]" for the peer)')
     for b in args.batches:
-        rate = closed_loop_rate(b, args.steps if b > 1 else 20 * args.steps, args.repeats)
-        print(f"B={b}: {rate:.0f} env-steps/s", flush=True)
-        if args.no_peer:
-            continue
-        peer = vmas_rate(b, max(10, args.steps // 10) if b > 1 else args.steps, args.repeats)
-        if peer is None:
-            print("  (VMAS not installed: pip install -e \".[bench]\" for the peer)", flush=True)
-        else:
-            print(f"  VMAS navigation B={b}: {peer:.0f} env-steps/s; ratio {rate / peer:.1f}x", flush=True)
+        ours = ClosedLoop(b)
+        steps = args.steps if b > 1 else 20 * args.steps
+        peer = VmasLoop(b) if have_peer else None
+        mine, theirs = [], []
+        for _ in range(args.repeats):  # alternate blocks: the machine's speed drifts within seconds
+            mine.append(ours.block(steps))
+            if peer is not None:
+                theirs.append(peer.block(max(5, steps // 10)))
+        print(f"B={b}: {np.median(mine):.0f} env-steps/s", flush=True)
+        if peer is not None:
+            ratios = np.array(mine) / np.array(theirs)
+            print(f"  VMAS navigation B={b}: {np.median(theirs):.0f} env-steps/s; "
+                  f"ratio {np.median(ratios):.1f}x (paired blocks, range {ratios.min():.1f}-{ratios.max():.1f}x)",
+                  flush=True)
 
 
 if __name__ == "__main__":

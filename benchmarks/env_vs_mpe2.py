@@ -2,8 +2,10 @@
 
     python benchmarks/env_vs_mpe2.py [--steps 3000] [--repeats 3]
 
-Prints both rates (env-steps/s, medians of ``--repeats``) and the ratio, all
-from the same run. Needs ``pip install -e ".[bench]"`` for mpe2.
+The two are timed in alternating blocks of ``--steps`` (this machine's speed
+drifts within seconds); each pair of blocks gives a ratio, and the medians of
+the rates and of the paired ratios are printed. Needs ``pip install -e ".[bench]"``
+for mpe2.
 """
 
 from __future__ import annotations
@@ -17,41 +19,44 @@ import vs_formation_env as vfe
 from vs_formation_env.config import Obstacle
 
 
-def rate(env, actions, steps: int, repeats: int) -> float:
-    out = []
-    env.reset(seed=0)
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            if not env.agents:
-                env.reset(seed=0)
-            env.step(actions)
-        out.append(steps / (time.perf_counter() - t0))
-    return float(np.median(out))
+def block_rate(env, actions, steps: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        if not env.agents:
+            env.reset(seed=0)
+        env.step(actions)
+    return steps / (time.perf_counter() - t0)
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=1000, help="steps per timed block")
+    ap.add_argument("--repeats", type=int, default=7, help="pairs of blocks")
     args = ap.parse_args(argv)
     sc = vfe.get_scenario("paper_set1")
     sc = sc.replace(obstacles=sc.obstacles + (Obstacle(0.5, -0.3, 0.2, 0.3),))
     ours = vfe.parallel_env(sc)
     acts = {a: np.array([0.2, 0.1], dtype=np.float32) for a in ours.possible_agents}
-    rate(ours, acts, 50, 1)  # compile
-    r_ours = rate(ours, acts, args.steps, args.repeats)
-    print(f"vs_formation_env ParallelEnv (N=3, 3 obstacles): {r_ours:.0f} env-steps/s", flush=True)
+    ours.reset(seed=0)
+    block_rate(ours, acts, 50)  # compile
     try:
         from mpe2 import simple_spread_v3
     except ImportError:
+        print(f"vs_formation_env ParallelEnv (N=3, 3 obstacles): {block_rate(ours, acts, args.steps):.0f} env-steps/s")
         print('mpe2 not installed: pip install -e ".[bench]" for the comparison')
         return
     peer = simple_spread_v3.parallel_env(N=3, continuous_actions=True, max_cycles=10 ** 9)
     pacts = {a: np.full(5, 0.1, dtype=np.float32) for a in peer.possible_agents}
-    r_peer = rate(peer, pacts, args.steps, args.repeats)
-    print(f"mpe2 simple_spread_v3 (N=3, continuous): {r_peer:.0f} env-steps/s", flush=True)
-    print(f"ratio: {r_ours / r_peer:.1f}x")
+    peer.reset(seed=0)
+    mine, theirs = [], []
+    for _ in range(args.repeats):
+        mine.append(block_rate(ours, acts, args.steps))
+        theirs.append(block_rate(peer, pacts, args.steps))
+    ratios = np.array(mine) / np.array(theirs)
+    print(f"vs_formation_env ParallelEnv (N=3, 3 obstacles): {np.median(mine):.0f} env-steps/s")
+    print(f"mpe2 simple_spread_v3 (N=3, continuous): {np.median(theirs):.0f} env-steps/s")
+    print(f"ratio: {np.median(ratios):.1f}x (median of {args.repeats} paired blocks; "
+          f"range {ratios.min():.1f}-{ratios.max():.1f}x)")
 
 
 if __name__ == "__main__":

@@ -231,3 +231,28 @@ def test_c2_scripted_policy_runs_on_the_dicts():
         obs, r, te, tr, info = e.step(pol.act(obs))
         collided = collided or any(te.values())
     assert collided  # C2 ignores obstacles (the paper's point)
+
+
+def test_reward_hand_value():
+    # one robot 0.1 m beside its place-holder on a straight line, near an obstacle, time law (s' = 1)
+    sc = vfe.Scenario(name="hand", path={"kind": "line", "start": [0, 0], "end": [4, 0]}, offsets=((0, 0),),
+                      obstacles=((0.0, 0.35, 0.2, 0.3),), path_law="time", dt=0.1)
+    e = vfe.parallel_env(sc, progress_weight=2.0, tracking_weight=3.0)
+    e.reset(options={"poses": [(0.0, 0.1, 0.0)]})
+    _, r, _, _, info = e.step({"robot_0": np.array([0.2, 0.0])})
+    # after the step: robot at (0.02, 0.1), place-holder at (0.02, 0); obstacle 0.25 m away
+    d2 = 0.02 ** 2 + 0.25 ** 2
+    gamma = ((d2 - 0.09) / (d2 - 0.04)) ** 2
+    assert info["robot_0"]["gamma"] == pytest.approx(gamma)
+    assert r["robot_0"] == pytest.approx((2.0 * 1.0 - 3.0 * 0.01 - gamma) * 0.1)
+
+
+def test_collision_penalty_and_gamma_cap():
+    sc = vfe.Scenario(name="hit", path={"kind": "line", "start": [0, 0], "end": [4, 0]}, offsets=((0, 0),),
+                      obstacles=((0.3, 0.0, 0.2, 0.3),), path_law="time", dt=0.1)
+    e = vfe.parallel_env(sc, collision_penalty=7.0, gamma_cap=4.0, progress_weight=0.0)
+    e.reset(options={"poses": [(0.05, 0.0, 0.0)]})
+    _, r, te, _, _ = e.step({"robot_0": np.array([0.7, 0.0])})  # ends at x = 0.12, 0.18 m from the centre
+    assert te["robot_0"]
+    # place-holder at x = 0.02: e = 0.1^2; Gamma is capped at 4
+    assert r["robot_0"] == pytest.approx(-7.0 - (4.0 + 0.1 ** 2) * 0.1)

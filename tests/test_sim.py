@@ -164,3 +164,27 @@ def test_reset_rejects_bad_arguments_and_changes_nothing():
     with pytest.raises(ValueError, match="poses"):
         sim.reset(poses=np.zeros((2, 3, 2)))
     assert sim.record is before
+
+
+def test_records_are_recycled_only_when_nobody_holds_them():
+    sim = FormationSim(get_scenario("paper_set1"), n_envs=2)
+    sim.reset()
+    a = np.zeros((2, 3, 2))
+    ids = []
+    for _ in range(6):
+        sim.step(a)
+        ids.append(id(sim.record.robot))
+    assert len(set(ids[2:])) == 2  # two buffers alternate once warmed up
+    held = sim.step(a)
+    view = sim.record.desired_pose
+    snap_rec, snap_view = held.robot.copy(), view.copy()
+    del held
+    kept = sim.step(a + 0.3)
+    for _ in range(5):
+        sim.step(a + 0.3 * np.sin(len(ids)))
+    np.testing.assert_array_equal(view, snap_view)
+    kept_again = kept.robot.copy()
+    for _ in range(3):
+        sim.step(a)
+    np.testing.assert_array_equal(kept.robot, kept_again)
+    assert snap_rec.shape == kept.robot.shape

@@ -233,11 +233,12 @@ class _BatchedPolicy:
             raise RuntimeError("reset the simulator before asking for actions")
         if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
             raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
-        stamp = np.stack([sim.epochs, sim.steps], axis=1)
-        ids = np.flatnonzero(np.any(stamp != self._stamp, axis=1))
+        stale = (sim.epochs != self._stamp[:, 0]) | (sim.steps != self._stamp[:, 1])
+        ids = np.flatnonzero(stale)
         if ids.size:
             self._compute(sim, ids)
-            self._stamp[ids] = stamp[ids]
+            self._stamp[ids, 0] = sim.epochs[ids]
+            self._stamp[ids, 1] = sim.steps[ids]
         return self._action.copy()
 
     def _allocate(self, shape) -> None:

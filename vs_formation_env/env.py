@@ -15,8 +15,10 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from .config import FIELD_NAMES, Scenario, check_choice, check_int, check_number, reject_unknown
 from .controllers import C1Gains, C1Policy
 from .observation import ObsLayout, build_observations
+from .rollout import EpisodeClock
 from .scenarios import get_scenario_source
-from .sim import FormationSim
+from ._jit import jit
+from .sim import E_SDOT, P_DT, R_E, R_GAMMA_OBS, R_GAMMA_ROB, FormationSim
 
 ACTION_MODES = ("absolute", "residual")
 #: Keys of ``reset(options=...)``: ``poses``, an ``(N, 3)`` array of start poses (x, y, theta).
@@ -83,6 +85,19 @@ def split_overrides(overrides: dict) -> tuple[dict, dict]:
             {k: v for k, v in overrides.items() if k in OPTION_NAMES})
 
 
+@jit
+def _reward_kernel(robot, env, collided, params, tracking_weight, gamma_cap, progress_weight, penalty, out):
+    B, n = collided.shape
+    for b in range(B):
+        dt = params[b, P_DT]
+        progress = progress_weight / n * env[b, E_SDOT]
+        for i in range(n):
+            gamma = min(robot[b, i, R_GAMMA_OBS] + robot[b, i, R_GAMMA_ROB], gamma_cap)
+            out[b, i] = (progress - tracking_weight * robot[b, i, R_E] - gamma) * dt
+            if collided[b, i]:
+                out[b, i] -= penalty
+
+
 class FormationCore:
     """What every face shares: the simulator, the env's C1, reward and episode logic, batched.
 
@@ -96,12 +111,12 @@ class FormationCore:
         self.sim = FormationSim(source, n_envs=n_envs)
         self.c1 = C1Policy(options.c1_gains)
         self.layout = options.layout
+        self.clock = EpisodeClock(self.sim, options.terminate_on_collision, options.max_steps)
 
     def reset(self, seed=None, env_ids=None, poses=None):
         rec = self.sim.reset(seed=seed, env_ids=env_ids, poses=poses)
         self.c1.reset(self.sim, env_ids)
-        self._limits = self._step_limits()
-        self._settle = np.array([sc.settle_time for sc in self.sim.scenarios])
+        self.clock.reset(rec, env_ids)
         self.base = self.c1.act(self.sim)
         return rec
 
@@ -109,11 +124,13 @@ class FormationCore:
         return self.sim.limits[:, None, :]  # (B, 1, 2)
 
     def to_physical(self, action: np.ndarray) -> np.ndarray:
-        """(B, N, 2) env actions -> (v, w) for the simulator, per the action mode."""
-        lim = self.limits()
+        """(B, N, 2) env actions -> (v, w) for the simulator, per the action mode.
+
+        The simulator saturates to the limits, so no clip is needed here beyond the residual's.
+        """
         if self.options.action_mode == "residual":
-            return np.clip(self.base + np.clip(action, -1.0, 1.0) * self.options.residual_scale * lim, -lim, lim)
-        return np.clip(action, -lim, lim)
+            return self.base + np.clip(action, -1.0, 1.0) * (self.options.residual_scale * self.limits())
+        return action
 
     def step(self, physical: np.ndarray):
         rec = self.sim.step(physical)
@@ -124,29 +141,13 @@ class FormationCore:
         return build_observations(self.sim, self.sim.record, self.c1.reference, self.base, self.layout)
 
     def rewards(self, rec) -> np.ndarray:
+        """``(B, N)`` rewards of the step that produced ``rec`` (see the class docstring)."""
         o = self.options
-        dt = self.sim.dt[:, None]
-        r = -(o.tracking_weight * rec.tracking_term + np.minimum(rec.gamma, o.gamma_cap)) * dt
-        r += o.progress_weight * rec.sdot[:, None] * dt / self.sim.n_robots
-        r -= o.collision_penalty * rec.collided
-        return r
+        out = np.empty(rec.collided.shape)
+        _reward_kernel(rec.robot, rec.env, rec.collided, self.sim.params, o.tracking_weight, o.gamma_cap,
+                       o.progress_weight, o.collision_penalty, out)
+        return out
 
-    def step_limits(self) -> np.ndarray:
-        """``(B,)`` the step at which each env is truncated."""
-        return self._limits if hasattr(self, "_limits") else self._step_limits()
-
-    def _step_limits(self) -> np.ndarray:
-        if self.options.max_steps is not None:
-            return np.full(self.sim.n_envs, self.options.max_steps)
-        return np.array([int(np.ceil(sc.episode_time_limit / sc.dt - 1e-9)) for sc in self.sim.scenarios])
-
-    def episode_end(self, rec, reached_at):
-        """``(terminated, truncated)`` per env after a step."""
-        terminated = rec.collided.any(axis=1) if self.options.terminate_on_collision else np.zeros(len(rec.t), bool)
-        with np.errstate(invalid="ignore"):
-            settled = rec.t - reached_at >= self._settle - 1e-9
-        truncated = (settled | (self.sim.steps >= self._limits)) & ~terminated
-        return terminated, truncated
 
 
 class FormationParallelEnv(ParallelEnv):
@@ -265,7 +266,6 @@ class FormationParallelEnv(ParallelEnv):
                 poses = np.asarray(poses, dtype=np.float64)[None]
         rec = self.core.reset(seed=seed, poses=poses)
         self.agents = list(self.possible_agents)
-        self._reached_at = np.where(rec.at_end, 0.0, np.nan)
         self._done = False
         if self.render_mode == "human":
             self.render()
@@ -277,8 +277,7 @@ class FormationParallelEnv(ParallelEnv):
         arr = self._check_actions(actions)
         physical = self.core.to_physical(arr[None])
         rec = self.core.step(physical)
-        self._reached_at = np.where(np.isnan(self._reached_at) & rec.at_end, rec.t, self._reached_at)
-        term, trunc = self.core.episode_end(rec, self._reached_at)
+        term, trunc = self.core.clock.update(rec)
         rewards = self.core.rewards(rec)[0]
         obs, infos = self._obs_dict(), self._infos(rec)
         agents = self.agents
@@ -295,19 +294,23 @@ class FormationParallelEnv(ParallelEnv):
     def _check_actions(self, actions) -> np.ndarray:
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
-        missing = [a for a in self.agents if a not in actions]
-        unknown = [a for a in actions if a not in self.agents]
-        if missing or unknown:
+        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+            missing = [a for a in self.agents if a not in actions]
+            unknown = [a for a in actions if a not in self.agents]
             raise ValueError(f"actions must name exactly the live agents {self.agents}; "
                              f"missing {missing}, unknown {unknown}")
-        out = np.empty((len(self.agents), 2))
-        for i, a in enumerate(self.agents):
-            v = np.asarray(actions[a], dtype=np.float64)
-            if v.shape != (2,):
-                raise ValueError(f"action of {a} must have shape (2,), got {v.shape}")
-            if not np.all(np.isfinite(v)):
-                raise ValueError(f"action of {a} must be finite, got {v.tolist()}")
-            out[i] = v
+        try:
+            out = np.array([actions[a] for a in self.agents], dtype=np.float64)
+        except (ValueError, TypeError):
+            out = None
+        if out is None or out.shape != (len(self.agents), 2):
+            for a in self.agents:
+                shape = np.shape(actions[a])
+                if shape != (2,):
+                    raise ValueError(f"action of {a} must have shape (2,), got {shape}")
+        if not np.isfinite(out).all():
+            bad = [a for i, a in enumerate(self.agents) if not np.isfinite(out[i]).all()]
+            raise ValueError(f"action of {bad[0]} must be finite, got {out[self.agents.index(bad[0])].tolist()}")
         return out
 
     def _obs_dict(self):
@@ -315,21 +318,18 @@ class FormationParallelEnv(ParallelEnv):
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
 
     def _infos(self, rec):
-        ref = self.core.c1.reference[0]
+        """Info dicts; arrays are read-only views of the step's record (never recycled while held)."""
+        ref = self.core.c1.reference[0].copy()
         team = {"f_obj": float(rec.f_obj[0]), "V": float(rec.V[0]), "F": float(rec.F[0]), "s": float(rec.s[0]),
                 "sdot": float(rec.sdot[0]), "t": float(rec.t[0]), "at_end": bool(rec.at_end[0])}
-        infos = {}
-        for i, a in enumerate(self.possible_agents):
-            infos[a] = {
-                "pose": rec.pose[0, i].copy(), "desired_pose": rec.desired_pose[0, i].copy(),
-                "reference_pose": ref[i, :3].copy(), "gamma": float(rec.gamma[0, i]),
-                "formation_error": rec.formation_error[0, i].copy(),
-                "tracking_term": float(rec.tracking_term[0, i]),
-                "obstacle_clearance": float(rec.obstacle_clearance[0, i]),
-                "robot_clearance": float(rec.robot_clearance[0, i]),
-                "collided": bool(rec.collided[0, i]), "team": team,
-            }
-        return infos
+        pose, desired, xi = rec.pose[0], rec.desired_pose[0], rec.formation_error[0]
+        gamma, e = rec.gamma[0].tolist(), rec.tracking_term[0].tolist()
+        c_obs, c_rob = rec.obstacle_clearance[0].tolist(), rec.robot_clearance[0].tolist()
+        hit = rec.collided[0].tolist()
+        return {a: {"pose": pose[i], "desired_pose": desired[i], "reference_pose": ref[i, :3],
+                    "gamma": gamma[i], "formation_error": xi[i], "tracking_term": e[i],
+                    "obstacle_clearance": c_obs[i], "robot_clearance": c_rob[i], "collided": hit[i], "team": team}
+                for i, a in enumerate(self.possible_agents)}
 
     def baseline_actions(self) -> dict:
         """The scripted C1 action for each live agent at the current state (physical units)."""

@@ -55,7 +55,7 @@ class FormationGymEnv(gymnasium.Env):
         self.observation_space = spaces.Box(np.tile(box.low, n), np.tile(box.high, n), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
         self._scale = np.array([self.par._v_max, self.par._w_max])
-        self.max_episode_steps = int(self.par.core.step_limits()[0])
+        self.max_episode_steps = self.par.core.clock.step_limit_for(self.par.scenario)
 
     def _joint(self, obs: dict) -> np.ndarray:
         return np.concatenate([obs[a] for a in self.par.possible_agents])

@@ -39,20 +39,44 @@ class Trajectory:
         return {k: np.stack(v) for k, v in self.__dict__.items()}
 
 
-def episode_done(sim: FormationSim, reached_at: np.ndarray, collided_ever: np.ndarray,
-                 stop_on_collision: bool) -> np.ndarray:
-    """``(B,)`` True where the episode is over (see the module docstring).
+class EpisodeClock:
+    """When each env's episode ends: one definition for the rollout loop and every env face.
 
-    :param reached_at: time each env's ``s`` first reached the path end (NaN before).
+    Termination: a collision during the step (when ``terminate_on_collision``).
+    Truncation: ``settle_time`` after ``s`` first reached the path's end, or at
+    the step limit: ``max_steps``, or else the scenario's time limit over ``dt``.
     """
-    limit = np.array([sc.episode_time_limit for sc in sim.scenarios])
-    settle = np.array([sc.settle_time for sc in sim.scenarios])
-    with np.errstate(invalid="ignore"):
-        settled = sim.t - reached_at >= settle - 1e-9
-    done = (sim.t >= limit - 1e-9) | settled
-    if stop_on_collision:
-        done |= collided_ever
-    return done
+
+    def __init__(self, sim: FormationSim, terminate_on_collision: bool = True, max_steps: int | None = None):
+        self.sim, self.terminate_on_collision, self.max_steps = sim, terminate_on_collision, max_steps
+        B = sim.n_envs
+        self.reached_at = np.full(B, np.inf)  # time s first reached the path end
+        self.step_limit = np.zeros(B, dtype=np.int64)
+        self.settle = np.zeros(B)
+
+    def reset(self, rec, env_ids=None) -> None:
+        ids = np.arange(self.sim.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        for b in ids:
+            self.step_limit[b] = self.step_limit_for(self.sim.scenarios[b])
+            self.settle[b] = self.sim.scenarios[b].settle_time
+        self.reached_at[ids] = np.where(rec.at_end[ids], 0.0, np.inf)
+
+    def step_limit_for(self, sc) -> int:
+        """The step at which an episode of scenario ``sc`` is truncated at the latest."""
+        if self.max_steps is not None:
+            return self.max_steps
+        return int(np.ceil(sc.episode_time_limit / sc.dt - 1e-9))
+
+    def update(self, rec) -> tuple[np.ndarray, np.ndarray]:
+        """``(terminated, truncated)``, each ``(B,)``, after a step whose record is ``rec``."""
+        self.reached_at = np.where(np.isinf(self.reached_at) & rec.at_end, rec.t, self.reached_at)
+        if self.terminate_on_collision:
+            terminated = rec.collided.any(axis=1)
+        else:
+            terminated = np.zeros(self.sim.n_envs, dtype=bool)
+        settled = rec.t - self.reached_at >= self.settle - 1e-9  # reached_at is inf before the end
+        truncated = (settled | (rec.steps >= self.step_limit)) & ~terminated
+        return terminated, truncated
 
 
 def rollout(sim: FormationSim, policy, seed: int | None = 0, stop_on_collision: bool = False,
@@ -68,23 +92,20 @@ def rollout(sim: FormationSim, policy, seed: int | None = 0, stop_on_collision: 
     policy.reset(sim)
     metrics = EpisodeMetrics(sim.n_envs, sim.n_robots)
     metrics.reset(record=rec)
+    clock = EpisodeClock(sim, terminate_on_collision=stop_on_collision)
+    clock.reset(rec)
     traj = Trajectory() if record_trajectory else None
     if traj is not None:
         traj.add(rec)
     running = np.ones(sim.n_envs, dtype=bool)
-    reached_at = np.where(rec.at_end, 0.0, np.nan)
-    collided = rec.collided.any(axis=1)
     horizon = max(sc.episode_time_limit for sc in sim.scenarios)
     while running.any():
-        actions = policy.act(sim)
-        rec = sim.step(actions)
-        ids = np.flatnonzero(running)
-        metrics.update(rec, sim.dt, ids)
+        rec = sim.step(policy.act(sim))
+        metrics.update(rec, sim.dt, np.flatnonzero(running))
         if traj is not None:
             traj.add(rec)
-        reached_at = np.where(np.isnan(reached_at) & rec.at_end, sim.t, reached_at)
-        collided |= rec.collided.any(axis=1)
-        running &= ~episode_done(sim, reached_at, collided, stop_on_collision)
+        terminated, truncated = clock.update(rec)
+        running &= ~(terminated | truncated)
         if progress is not None:
             progress(float(sim.t.max()), horizon)
     return [metrics.summary(b) for b in range(sim.n_envs)], traj

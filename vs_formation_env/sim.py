@@ -150,8 +150,8 @@ def _evaluate_kernel(ids, pose, s_arr, tab, nseg, offsets, obst, nobst, params, 
 
 
 @jit_parallel
-def _step_kernel(action, pose, s_arr, tab, nseg, offsets, obst, nobst, params, old_sdot,
-                 applied, rec, env, collided):
+def _step_kernel(action, pose, s_arr, t_arr, steps, tab, nseg, offsets, obst, nobst, params, old_env,
+                 applied, rec, env, collided, out_pose, out_action, out_t, out_steps):
     B, n = pose.shape[0], pose.shape[1]
     for b in prange(B):
         p = params[b]
@@ -163,7 +163,7 @@ def _step_kernel(action, pose, s_arr, tab, nseg, offsets, obst, nobst, params, o
             applied[b, i, 0] = v
             applied[b, i, 1] = w
             collided[b, i] = False
-        sdot = old_sdot[b]
+        sdot = old_env[b, E_SDOT]
         for sub in range(nsub):
             if sub > 0:
                 _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, env)
@@ -179,8 +179,14 @@ def _step_kernel(action, pose, s_arr, tab, nseg, offsets, obst, nobst, params, o
                 s_new = p[P_S_END]
             s_arr[b] = max(s_new, 0.0)
         _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, env)
+        t_arr[b] += p[P_DT]
+        steps[b] += 1
+        out_t[b], out_steps[b] = t_arr[b], steps[b]
         for i in range(n):
             collided[b, i] = collided[b, i] or rec[b, i, R_COLLIDED] != 0.0
+            for c in range(3):
+                out_pose[b, i, c] = pose[b, i, c]
+            out_action[b, i, 0], out_action[b, i, 1] = applied[b, i, 0], applied[b, i, 1]
 
 
 @jit
@@ -214,13 +220,17 @@ class StepRecord:
     those of ``paper/EQUATIONS.md``.
     """
 
-    __slots__ = ("robot", "env", "pose", "action", "collided", "t", "steps")
+    __slots__ = ("robot", "env", "collided", "pose", "action", "t", "steps")
 
-    def __init__(self, robot, env, pose, action, collided, t, steps):
-        self.robot, self.env, self.pose, self.action = robot, env, pose, action
-        self.collided, self.t, self.steps = collided, t, steps
-        for arr in (robot, env, pose, action, collided, t, steps):
+    def __init__(self, robot, env, collided, pose, action, t, steps):
+        self.robot, self.env, self.collided = robot, env, collided
+        self.pose, self.action, self.t, self.steps = pose, action, t, steps
+        for arr in (robot, env, collided, pose, action, t, steps):
             arr.setflags(write=False)
+
+    def arrays(self) -> tuple:
+        """The record's arrays, in constructor order."""
+        return self.robot, self.env, self.collided, self.pose, self.action, self.t, self.steps
 
     # per robot ------------------------------------------------------------------------
     @property
@@ -334,8 +344,12 @@ class StepRecord:
         return self.env[:, E_VX0:E_W0 + 1]
 
     def copy(self) -> StepRecord:
-        return StepRecord(*(a.copy() for a in (self.robot, self.env, self.pose, self.action,
-                                                 self.collided, self.t, self.steps)))
+        return StepRecord(*(a.copy() for a in self.arrays()))
+
+
+def _holders(rec: StepRecord) -> tuple:
+    """Reference counts of a record and of its arrays (compared with a calibrated probe's)."""
+    return (sys.getrefcount(rec),) + tuple(sys.getrefcount(a) for a in rec.arrays())
 
 
 ScenarioSource = Scenario | Sequence[Scenario] | Callable[[np.random.Generator], Scenario]
@@ -393,6 +407,8 @@ class FormationSim:
         self.last_action = np.zeros((B, N, 2))
         self.record: StepRecord | None = None
         self._spare: StepRecord | None = None
+        probe = StepRecord(*self._fresh_buffers())  # held by one local name, as in _buffers
+        self._unheld = _holders(probe)  # reference counts of a record nobody else holds
 
     # -- scenarios ------------------------------------------------------------------------
     def _scenario_for(self, b: int) -> Scenario:
@@ -473,7 +489,7 @@ class FormationSim:
         pick(_evaluate_kernel, len(idx))(idx, self.pose, self.s, self._tab, self._nseg, self._offsets,
                                           self._obst, self._nobst, self.params, rec, env)
         collided[idx] = rec[idx, :, R_COLLIDED] != 0.0
-        self.record = StepRecord(rec, env, self.pose.copy(), self.last_action.copy(), collided,
+        self.record = StepRecord(rec, env, collided, self.pose.copy(), self.last_action.copy(),
                                  self.t.copy(), self.steps.copy())
         return self.record
 
@@ -493,14 +509,11 @@ class FormationSim:
         if not np.all(np.isfinite(a)):
             raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         a = np.ascontiguousarray(a)
-        rec, env, collided = self._buffers()
-        pick(_step_kernel, self.n_envs)(a, self.pose, self.s, self._tab, self._nseg, self._offsets, self._obst,
-                                        self._nobst, self.params, self.record.env[:, E_SDOT].copy(),
-                                        self.last_action, rec, env, collided)
-        self.t += self.params[:, P_DT]
-        self.steps += 1
-        self.record = StepRecord(rec, env, self.pose.copy(), self.last_action.copy(), collided,
-                                 self.t.copy(), self.steps.copy())
+        out = self._buffers()
+        pick(_step_kernel, self.n_envs)(a, self.pose, self.s, self.t, self.steps, self._tab, self._nseg,
+                                        self._offsets, self._obst, self._nobst, self.params, self.record.env,
+                                        self.last_action, *out)
+        self.record = StepRecord(*out)
         return self.record
 
     def _buffers(self):
@@ -511,13 +524,17 @@ class FormationSim:
         to it (or to any of its arrays) is left outside the simulator.
         """
         spare, self._spare = self._spare, self.record
-        if spare is not None and sys.getrefcount(spare) == 2 and all(
-                sys.getrefcount(arr) == 2 for arr in (spare.robot, spare.env, spare.collided)):
-            for arr in (spare.robot, spare.env, spare.collided):
+        if spare is not None and _holders(spare) == self._unheld:
+            arrays = spare.arrays()
+            for arr in arrays:
                 arr.setflags(write=True)
-            return spare.robot, spare.env, spare.collided
-        return (np.empty((self.n_envs, self.n_robots, N_ROBOT_COLS)), np.empty((self.n_envs, N_ENV_COLS)),
-                np.empty((self.n_envs, self.n_robots), dtype=np.bool_))
+            return arrays
+        return self._fresh_buffers()
+
+    def _fresh_buffers(self) -> tuple:
+        B, N = self.n_envs, self.n_robots
+        return (np.empty((B, N, N_ROBOT_COLS)), np.empty((B, N_ENV_COLS)), np.empty((B, N), dtype=np.bool_),
+                np.empty((B, N, 3)), np.empty((B, N, 2)), np.empty(B), np.empty(B, dtype=np.int64))
 
     def _check_ids(self, env_ids) -> list[int]:
         if env_ids is None:
