@@ -256,3 +256,20 @@ def test_collision_penalty_and_gamma_cap():
     assert te["robot_0"]
     # place-holder at x = 0.02: e = 0.1^2; Gamma is capped at 4
     assert r["robot_0"] == pytest.approx(-7.0 - (4.0 + 0.1 ** 2) * 0.1)
+
+
+def test_record_episode_writes_a_gif(tmp_path):
+    import imageio.v2 as imageio
+
+    from vs_formation_env.render import record_episode, save_animation
+
+    e = vfe.parallel_env("paper_set1", render_mode="rgb_array")
+    n = record_episode(e, vfe.scripted_policy("c1", e), str(tmp_path / "ep.gif"), every=20, max_steps=100)
+    assert n == 6
+    frames = imageio.mimread(tmp_path / "ep.gif")
+    assert len(frames) == 6 and frames[0].shape[:2] == (480, 480)
+    assert not any(p.name.endswith(".tmp.gif") for p in tmp_path.iterdir())
+    with pytest.raises(ValueError, match=".gif or .mp4"):
+        save_animation(frames, str(tmp_path / "ep.avi"))
+    with pytest.raises(ValueError, match="render_mode='rgb_array'"):
+        record_episode(vfe.parallel_env("paper_set1"), None, str(tmp_path / "x.gif"))

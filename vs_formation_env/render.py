@@ -97,3 +97,23 @@ def save_animation(frames, path: str, fps: int = 20) -> None:
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+def record_episode(env, policy, path: str, seed: int | None = 0, every: int = 10, fps: int = 20,
+                   max_steps: int | None = None) -> int:
+    """Run ``policy`` (``act(observations) -> actions``) on a ParallelEnv made with
+    ``render_mode="rgb_array"`` and write every ``every``-th frame to ``path`` (.gif or .mp4).
+
+    :returns: the number of frames written.
+    """
+    if getattr(env, "render_mode", None) != "rgb_array":
+        raise ValueError("record_episode needs an env made with render_mode='rgb_array'")
+    obs, _ = env.reset(seed=seed)
+    frames, step = [env.render()], 0
+    while env.agents and (max_steps is None or step < max_steps):
+        obs, *_ = env.step(policy.act(obs))
+        step += 1
+        if step % every == 0:
+            frames.append(env.render())
+    save_animation(frames, path, fps)
+    return len(frames)
