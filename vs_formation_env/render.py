@@ -87,16 +87,13 @@ def save_animation(frames, path: str, fps: int = 20) -> None:
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".gif", ".mp4"):
         raise ValueError(f"animation path must end in .gif or .mp4, got {path!r}")
-    tmp = f"{path}.tmp{ext}"
-    try:
+    from .io import atomic_path
+
+    with atomic_path(path) as tmp:
         if ext == ".gif":
             imageio.mimsave(tmp, list(frames), duration=1.0 / fps, loop=0)
         else:
             imageio.mimsave(tmp, list(frames), fps=fps)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def record_episode(env, policy, path: str, seed: int | None = 0, every: int = 10, fps: int = 20,

@@ -366,7 +366,8 @@ class FormationSim:
 
     After :meth:`reset`, :attr:`record` holds the current :class:`StepRecord`.
     Seeding: ``reset(seed=k)`` gives env ``b`` the generator
-    ``np.random.default_rng(k + b)``; without a seed the generators go on.
+    ``np.random.default_rng(k + b)``, ``reset(seed=[k0, k1, ...])`` one seed per
+    env; without a seed the generators go on.
     """
 
     def __init__(self, scenarios: ScenarioSource, n_envs: int | None = None):
@@ -447,17 +448,15 @@ class FormationSim:
         With a callable scenario source a new scenario is drawn per env.
         """
         ids = self._check_ids(env_ids)
-        if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        seeds = self._check_seeds(seed, ids)
         if poses is not None:
             poses = np.asarray(poses, dtype=np.float64)
             if poses.shape != (len(ids), self.n_robots, 3) or not np.all(np.isfinite(poses)):
                 raise ValueError(f"poses must be a finite array of shape {(len(ids), self.n_robots, 3)}, "
                                  f"got shape {poses.shape}")
         drawn = []
-        for b in ids:  # draw everything first: a failing draw leaves the state untouched
-            rng = np.random.default_rng(int(seed) + int(b)) if seed is not None else self.rngs[b]
+        for q, b in enumerate(ids):  # draw everything first: a failing draw leaves the state untouched
+            rng = np.random.default_rng(seeds[q]) if seeds is not None else self.rngs[b]
             sc = self._draw(b, rng) if callable(self._source) else self._scenario_for(b)
             if sc.n_robots != self.n_robots:
                 raise ValueError(
@@ -535,6 +534,21 @@ class FormationSim:
         B, N = self.n_envs, self.n_robots
         return (np.empty((B, N, N_ROBOT_COLS)), np.empty((B, N_ENV_COLS)), np.empty((B, N), dtype=np.bool_),
                 np.empty((B, N, 3)), np.empty((B, N, 2)), np.empty(B), np.empty(B, dtype=np.int64))
+
+    @staticmethod
+    def _check_seeds(seed, ids: list[int]) -> list[int] | None:
+        """Per-env seeds: ``k`` gives ``k + b`` to env ``b``; a sequence gives one to each reset env."""
+        def ok(s):
+            return not isinstance(s, bool) and isinstance(s, (int, np.integer)) and s >= 0
+
+        if seed is None:
+            return None
+        if ok(seed):
+            return [int(seed) + b for b in ids]
+        if isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == len(ids) and all(ok(s) for s in seed):
+            return [int(s) for s in seed]
+        raise ValueError(f"seed must be None, a non-negative integer, or {len(ids)} non-negative integers; "
+                         f"got {seed!r}")
 
     def _check_ids(self, env_ids) -> list[int]:
         if env_ids is None:
