@@ -85,6 +85,11 @@ def split_overrides(overrides: dict) -> tuple[dict, dict]:
             {k: v for k, v in overrides.items() if k in OPTION_NAMES})
 
 
+def _finite_or_none(values) -> list:
+    """Floats, with ``None`` where the value is infinite (nothing to be clear of)."""
+    return [v if np.isfinite(v) else None for v in values.tolist()]
+
+
 @jit
 def _reward_kernel(robot, env, collided, params, tracking_weight, gamma_cap, progress_weight, penalty, out):
     B, n = collided.shape
@@ -188,7 +193,7 @@ class FormationParallelEnv(ParallelEnv):
     ## Info
     Per robot: ``pose``, ``desired_pose``, ``reference_pose``, ``gamma``,
     ``formation_error``, ``tracking_term``, ``obstacle_clearance``,
-    ``robot_clearance``, ``collided``; and ``team`` with ``f_obj``, ``V``, ``F``,
+    ``robot_clearance`` (``None`` when there is no obstacle / no other robot), ``collided``; and ``team`` with ``f_obj``, ``V``, ``F``,
     ``s``, ``sdot``, ``t``, ``at_end``.
 
     ## Arguments
@@ -324,7 +329,7 @@ class FormationParallelEnv(ParallelEnv):
                 "sdot": float(rec.sdot[0]), "t": float(rec.t[0]), "at_end": bool(rec.at_end[0])}
         pose, desired, xi = rec.pose[0], rec.desired_pose[0], rec.formation_error[0]
         gamma, e = rec.gamma[0].tolist(), rec.tracking_term[0].tolist()
-        c_obs, c_rob = rec.obstacle_clearance[0].tolist(), rec.robot_clearance[0].tolist()
+        c_obs, c_rob = _finite_or_none(rec.obstacle_clearance[0]), _finite_or_none(rec.robot_clearance[0])
         hit = rec.collided[0].tolist()
         return {a: {"pose": pose[i], "desired_pose": desired[i], "reference_pose": ref[i, :3],
                     "gamma": gamma[i], "formation_error": xi[i], "tracking_term": e[i],
