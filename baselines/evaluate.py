@@ -146,6 +146,8 @@ class Job:
     seeds: list
     policy_spec: str
     law: str
+    #: makes the policy; default: :func:`make_policy` of ``policy_spec``
+    factory: object = None
 
 
 def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overrides: dict):
@@ -169,7 +171,7 @@ def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overr
 def run_job(job: Job, record: bool, progress=None):
     """Run one job batched; returns (run dicts, trajectory arrays of seed 0 or None)."""
     sim = vfe.FormationSim(job.scenarios)
-    factory = make_policy(job.policy_spec)
+    factory = job.factory if job.factory is not None else make_policy(job.policy_spec)
     policy = factory()
     metrics, traj = vfe.rollout(sim, policy, seed=job.seeds, record_trajectory=record,
                                 progress=progress)
@@ -301,35 +303,42 @@ def main(argv=None) -> int:
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    bar = None if args.quiet else _progress(len(jobs))
+    config = {"scenarios": sorted({j.label for j in jobs}), "policies": sorted({j.policy_spec for j in jobs}),
+              "law": args.law, "seeds": args.seeds, "paper": args.paper, "vs_formation_env": vfe.__version__}
+    run_and_write(jobs, args.out, config, figures=not args.no_figures, quiet=args.quiet, paper=args.paper)
+    return 0
+
+
+def run_and_write(jobs: list[Job], out: str, config: dict, figures: bool = True, quiet: bool = False,
+                  paper: bool = False) -> list[dict]:
+    """Run every job and write results.json, results.csv, summary.md (and figures, the paper report)."""
+    bar = None if quiet else _progress(len(jobs))
     runs, trajectories = [], {}
     for n, job in enumerate(jobs):
         if bar:
             bar(n, job)
-        job_runs, traj, sim = run_job(job, record=not args.no_figures)
+        job_runs, traj, sim = run_job(job, record=figures)
         runs.extend(job_runs)
         if traj is not None:
             trajectories[(job.label, job.policy_spec, job.law)] = (traj, sim)
     rows = aggregate(runs)
-    config = {"scenarios": sorted({j.label for j in jobs}), "policies": sorted({j.policy_spec for j in jobs}),
-              "law": args.law, "seeds": args.seeds, "paper": args.paper, "vs_formation_env": vfe.__version__}
-    write_json(os.path.join(args.out, "results.json"), {"version": SCHEMA_VERSION, "config": config, "runs": runs})
-    write_text(os.path.join(args.out, "results.csv"), results_csv(runs))
+    write_json(os.path.join(out, "results.json"), {"version": SCHEMA_VERSION, "config": config, "runs": runs})
+    write_text(os.path.join(out, "results.csv"), results_csv(runs))
     table = summary_markdown(rows)
-    write_text(os.path.join(args.out, "summary.md"), "# Summary\n\n" + table)
-    if not args.no_figures:
-        from . import figures
+    write_text(os.path.join(out, "summary.md"), "# Summary\n\n" + table)
+    if figures:
+        from . import figures as figs
 
-        figures.write_all(trajectories, args.out)
-    if args.paper:
+        figs.write_all(trajectories, out)
+    if paper:
         from .paper_report import paper_report
 
-        write_text(os.path.join(args.out, "paper_report.md"), paper_report(runs))
-    if not args.quiet:
+        write_text(os.path.join(out, "paper_report.md"), paper_report(runs))
+    if not quiet:
         print(table)
-        print(f"wrote {args.out}/results.json, results.csv, summary.md" + ("" if args.no_figures else ", figures")
-              + (", paper_report.md" if args.paper else ""))
-    return 0
+        print(f"wrote {out}/results.json, results.csv, summary.md" + (", figures" if figures else "")
+              + (", paper_report.md" if paper else ""))
+    return runs
 
 
 def _progress(total: int):

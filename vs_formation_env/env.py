@@ -111,19 +111,35 @@ class FormationCore:
     ``- collision_penalty`` if robot i collided during the step.
     """
 
-    def __init__(self, source, n_envs: int, options: EnvOptions):
+    def __init__(self, source, n_envs: int, options: EnvOptions, sim: FormationSim | None = None):
+        """:param sim: an existing simulator to serve (then ``source`` and ``n_envs`` are ignored)."""
         self.options = options
-        self.sim = FormationSim(source, n_envs=n_envs)
+        self.sim = sim if sim is not None else FormationSim(source, n_envs=n_envs)
         self.c1 = C1Policy(options.c1_gains)
         self.layout = options.layout
         self.clock = EpisodeClock(self.sim, options.terminate_on_collision, options.max_steps)
 
     def reset(self, seed=None, env_ids=None, poses=None):
         rec = self.sim.reset(seed=seed, env_ids=env_ids, poses=poses)
-        self.c1.reset(self.sim, env_ids)
-        self.clock.reset(rec, env_ids)
-        self.base = self.c1.act(self.sim)
+        self.sync(env_ids)
         return rec
+
+    def sync(self, env_ids=None) -> None:
+        """Start the env's C1 and clock on envs that the simulator has just reset."""
+        self.c1.reset(self.sim, env_ids)
+        self.clock.reset(self.sim.record, env_ids)
+        self.base = self.c1.act(self.sim)
+
+    def refresh(self) -> None:
+        """Follow a step that someone else applied to the simulator."""
+        self.base = self.c1.act(self.sim)
+
+    def from_normalised(self, action: np.ndarray) -> np.ndarray:
+        """(B, N, 2) actions in [-1, 1] -> env actions: times the limits (absolute) or as is (residual)."""
+        action = np.clip(action, -1.0, 1.0)
+        if self.options.action_mode == "absolute":
+            return action * self.limits()
+        return action
 
     def limits(self):
         return self.sim.limits[:, None, :]  # (B, 1, 2)

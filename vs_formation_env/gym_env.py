@@ -54,7 +54,6 @@ class FormationGymEnv(gymnasium.Env):
         n = len(agents)
         self.observation_space = spaces.Box(np.tile(box.low, n), np.tile(box.high, n), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
-        self._scale = np.array([self.par._v_max, self.par._w_max])
         self.max_episode_steps = self.par.core.clock.step_limit_for(self.par.scenario)
 
     def _joint(self, obs: dict) -> np.ndarray:
@@ -72,9 +71,7 @@ class FormationGymEnv(gymnasium.Env):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("action must be finite (found NaN or inf)")
-        a = np.clip(a, -1.0, 1.0).reshape(n, 2)
-        if self.par.options.action_mode == "absolute":
-            a = a * self._scale
+        a = self.par.core.from_normalised(a.reshape(1, n, 2))[0]
         obs, rew, term, trunc, infos = self.par.step({ag: a[i] for i, ag in enumerate(self.par.possible_agents)})
         agent0 = self.par.possible_agents[0]
         return self._joint(obs), float(sum(rew.values())), term[agent0], trunc[agent0], {"agents": infos}

@@ -1,0 +1,155 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import vs_formation_env as vfe
+from train import residual_ppo
+from train.policy import LearnedPolicy, load_model
+from vs_formation_env.env import EnvOptions
+from vs_formation_env.vector import FormationVecEnv
+
+SMALL = ["--n-envs", "2", "--n-steps", "50", "--batch-size", "100", "--n-epochs", "1", "--eval-freq", "0",
+         "--scenario", "random_easy_train", "--net-arch", "32", "32"]
+
+
+def test_vecenv_spaces_reset_and_step():
+    v = FormationVecEnv("paper_set1", n_envs=3)
+    assert v.num_envs == 9
+    v.seed(4)
+    obs = v.reset()
+    assert obs.shape == (9, 58) and obs.dtype == np.float32
+    assert all(v.observation_space.contains(o) for o in obs)
+    obs, rew, done, infos = v.step(np.zeros((9, 2), dtype=np.float32))
+    assert obs.shape == (9, 58) and rew.shape == (9,) and done.shape == (9,) and len(infos) == 9
+    assert v.get_attr("n_robots") == [3] * 9 and v.env_method("baseline_actions", indices=[0])[0].shape == (9, 2)
+    c = FormationVecEnv("paper_set1", n_envs=3, centralised=True)
+    assert c.num_envs == 3 and c.reset().shape == (3, 174) and c.action_space.shape == (6,)
+
+
+def test_vecenv_auto_reset_fills_terminal_observation_and_truncation():
+    v = FormationVecEnv("paper_set1", n_envs=2, max_steps=5)
+    v.seed(0)
+    first = v.reset()
+    for k in range(5):
+        obs, rew, done, infos = v.step(np.zeros((6, 2), dtype=np.float32))
+    assert done.all()
+    assert all(i["TimeLimit.truncated"] for i in infos)
+    assert not np.array_equal(infos[0]["terminal_observation"], obs[0])
+    np.testing.assert_array_equal(obs, first)  # reset to the same seeds' starts (fixed scenario, no noise)
+    assert infos[0]["formation"]["duration"] == pytest.approx(0.05)
+    # a collision is a termination, not a truncation
+    hit = FormationVecEnv(vfe.Scenario(name="hit", path={"kind": "line", "start": [0, 0], "end": [4, 0]},
+                                       offsets=((0, 0),), obstacles=((0.3, 0.0, 0.2, 0.3),), path_law="time"),
+                          n_envs=1)
+    hit.reset()
+    for _ in range(100):
+        _, _, done, infos = hit.step(np.array([[1.0, 0.0]], dtype=np.float32))
+        if done[0]:
+            break
+    assert done[0] and infos[0]["TimeLimit.truncated"] is False and infos[0]["formation"]["collisions"] == 1
+
+
+def test_vecenv_seeding_is_honoured():
+    def first_obs(seed):
+        v = FormationVecEnv("random_medium_train", n_envs=2, init_pos_noise=0.1)
+        v.seed(seed)
+        return v.reset()
+
+    np.testing.assert_array_equal(first_obs(5), first_obs(5))
+    assert not np.array_equal(first_obs(5), first_obs(6))
+
+
+def test_zero_residual_returns_equal_the_scripted_baseline_bit_for_bit():
+    v = FormationVecEnv("paper_set1", n_envs=2, action_mode="residual", max_steps=400)
+    v.seed(10)
+    v.reset()
+    returns = np.zeros(6)
+    for _ in range(400):
+        _, rew, done, _ = v.step(np.zeros((6, 2), dtype=np.float32))
+        returns += rew
+    assert done.all()
+    for b in range(2):
+        e = vfe.parallel_env("paper_set1", max_steps=400)
+        obs, _ = e.reset(seed=10 + 3 * b)  # env b takes the seed of its first slot
+        pol, ret = vfe.scripted_policy("c1", e), np.zeros(3)
+        while e.agents:
+            obs, r, *_ = e.step(pol.act(obs))
+            ret += [r[a] for a in e.possible_agents]
+        np.testing.assert_array_equal(returns[3 * b:3 * b + 3], ret)
+
+
+def test_untrained_residual_policy_is_c1_exactly(tmp_path):
+    args = residual_ppo.Args(n_envs=2, out=str(tmp_path))
+    model = residual_ppo.new_model(args, residual_ppo.make_venv(args))
+    sc = vfe.get_scenario("paper_set1")
+    learned = LearnedPolicy(model, EnvOptions(action_mode="residual", residual_scale=0.3))
+    (m_ppo,), _ = vfe.rollout(vfe.FormationSim(sc), learned)
+    (m_c1,), _ = vfe.rollout(vfe.FormationSim(sc), vfe.C1Policy())
+    assert m_ppo == m_c1
+
+
+@pytest.mark.slow
+def test_smoke_training_resume_and_checkpoints(tmp_path):
+    out = str(tmp_path / "run")
+    assert residual_ppo.main(SMALL + ["--total-timesteps", "2400", "--checkpoint-freq", "600", "--out", out]) == 0
+    assert load_model(os.path.join(out, "model.zip")).num_timesteps == 2400
+    assert residual_ppo.main(SMALL + ["--total-timesteps", "4800", "--checkpoint-freq", "600", "--out", out,
+                                      "--resume"]) == 0
+    model = load_model(os.path.join(out, "checkpoints", "last.zip"))
+    assert model.num_timesteps == 4800
+    names = set(os.listdir(os.path.join(out, "checkpoints")))
+    assert {"last.zip", "step_600.zip", "step_2400.zip", "step_4200.zip"} <= names
+    assert not [n for n in names if ".tmp" in n]
+    assert os.listdir(os.path.join(out, "tb"))
+
+
+def test_missing_or_corrupt_checkpoint_is_a_clear_error(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert residual_ppo.main(SMALL + ["--out", str(out), "--resume"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "last.zip").write_bytes(b"not a zip file at all")
+    assert residual_ppo.main(SMALL + ["--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "is corrupt or not an SB3 PPO model" in err and "Traceback" not in err
+
+
+def test_bad_training_arguments(capsys):
+    assert residual_ppo.main(["--action-mode", "torque"]) == 2
+    assert "--action-mode must be" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sigint_leaves_a_usable_checkpoint(tmp_path):
+    out = str(tmp_path / "run")
+    cmd = [sys.executable, "-m", "train.residual_ppo", *SMALL, "--total-timesteps", "10000000",
+           "--checkpoint-freq", "100000000", "--out", out]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True,
+                            cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    deadline = time.time() + 120
+    while not os.path.exists(os.path.join(out, "tb")) and time.time() < deadline:
+        time.sleep(0.5)
+    time.sleep(8)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "continue with --resume" in err
+    assert load_model(os.path.join(out, "checkpoints", "last.zip")).num_timesteps > 0
+
+
+@pytest.mark.slow
+def test_train_evaluate_cli(tmp_path, capsys):
+    from train.evaluate import main as evaluate_main
+
+    out = str(tmp_path / "run")
+    assert residual_ppo.main(SMALL + ["--total-timesteps", "600", "--out", out]) == 0
+    assert evaluate_main(["--model", os.path.join(out, "model.zip"), "--out", str(tmp_path / "ev"), "--seeds", "2",
+                          "--no-figures"]) == 0
+    text = (tmp_path / "ev" / "summary.md").read_text()
+    assert "| ppo |" in text and "| c1 |" in text and "| c2 |" in text
+    assert evaluate_main(["--model", str(tmp_path / "nope.zip"), "--out", str(tmp_path / "x")]) == 2

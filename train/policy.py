@@ -1,0 +1,74 @@
+"""A trained SB3 model as a batched policy, pluggable into ``baselines.evaluate`` like C1 and C2."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from vs_formation_env.env import EnvOptions, FormationCore
+
+CONFIG_NAME = "config.json"
+
+
+class CheckpointError(Exception):
+    """A model or checkpoint file that is missing or cannot be read."""
+
+
+def load_model(path: str, env=None, **kwargs):
+    """``PPO.load`` with a clear error for a missing or corrupt file.
+
+    SB3 checkpoints are zip files holding pickled objects: load only files you trust.
+    """
+    from stable_baselines3 import PPO
+
+    if not os.path.isfile(path):
+        raise CheckpointError(f"model file {path!r} does not exist")
+    try:
+        return PPO.load(path, env=env, **kwargs)
+    except Exception as exc:  # SB3 raises zipfile, pickle, torch and key errors for damaged files
+        raise CheckpointError(f"model file {path!r} is corrupt or not an SB3 PPO model "
+                              f"({type(exc).__name__}: {exc})") from None
+
+
+def read_config(model_path: str) -> dict:
+    """The training config saved beside a model (``config.json`` in its folder or the folder above)."""
+    folder = os.path.dirname(os.path.abspath(model_path))
+    for candidate in (folder, os.path.dirname(folder)):
+        path = os.path.join(candidate, CONFIG_NAME)
+        if os.path.isfile(path):
+            with open(path, encoding="utf-8") as fh:
+                return json.load(fh)
+    raise CheckpointError(f"no {CONFIG_NAME} beside {model_path!r}: it records the env options the model needs")
+
+
+def env_options(config: dict) -> EnvOptions:
+    return EnvOptions(action_mode=config["action_mode"], residual_scale=config["residual_scale"])
+
+
+class LearnedPolicy:
+    """``reset(sim)`` / ``act(sim)`` over a trained model (deterministic actions).
+
+    It computes observations exactly as the training VecEnv does (one
+    :class:`FormationCore` around the evaluation simulator) and maps the
+    model's normalised actions to (v, w) the same way.
+    """
+
+    def __init__(self, model, options: EnvOptions, centralised: bool = False, name: str = "ppo"):
+        self.model, self.options, self.centralised, self.name = model, options, centralised, name
+        self.core: FormationCore | None = None
+
+    def reset(self, sim, env_ids=None) -> None:
+        if self.core is None or self.core.sim is not sim:
+            self.core = FormationCore(None, 0, self.options, sim=sim)
+        self.core.sync(env_ids)
+
+    def act(self, sim) -> np.ndarray:
+        core = self.core
+        core.refresh()
+        obs = core.observations()
+        B, N = sim.n_envs, sim.n_robots
+        slots = obs.reshape(B, -1) if self.centralised else obs.reshape(B * N, -1)
+        action, _ = self.model.predict(slots, deterministic=True)
+        return core.to_physical(core.from_normalised(np.asarray(action, dtype=np.float64).reshape(B, N, 2)))

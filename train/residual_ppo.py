@@ -1,0 +1,278 @@
+"""``python -m train.residual_ppo``: train a (residual) PPO policy shared by every robot.
+
+    python -m train.residual_ppo --out runs/medium                       # the documented defaults
+    python -m train.residual_ppo --total-timesteps 4000 --out runs/smoke  # a smoke run
+    python -m train.residual_ppo --out runs/medium --resume               # continue from the last checkpoint
+
+Residual mode (default): the action is C1's plus ``residual_scale`` times a learned correction
+in [-1, 1]; the policy's mean output is exactly zero at the start (zeroed last layer) with a
+small standard deviation, so training starts from the paper's controller. Writes under
+``--out``: ``config.json``, ``checkpoints/`` (every ``--checkpoint-freq`` steps, ``last.zip``
+always; written atomically), TensorBoard logs in ``tb/`` (SB3's and ours:
+``formation/f_obj_integral``, ``formation/collisions``, ``formation/completed``),
+``eval/`` (periodic evaluations on held-out test seeds against C1), and at the end
+``model.zip`` with ``eval_final/`` beside it. Ctrl-C saves ``checkpoints/last.zip`` first.
+
+SB3 checkpoints are pickles inside zip files: load only checkpoints you trust.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+from vs_formation_env.io import atomic_path, write_json
+from vs_formation_env.scenarios import TEST_SEEDS
+
+from .policy import CONFIG_NAME, CheckpointError, load_model
+
+
+@dataclass
+class Args:
+    """Training arguments (each is a ``--flag``; defaults are the documented run)."""
+
+    scenario: str = "random_medium_train"
+    """Training scenario: a name, a TOML file, or ``random_<level>_train`` (a new field per episode)."""
+    total_timesteps: int = 1_000_000
+    """Agent-steps in total (one step of one robot is one agent-step)."""
+    n_envs: int = 32
+    """Formations simulated in parallel (slots = n_envs x robots)."""
+    action_mode: str = "residual"
+    """``residual`` (C1 plus a learned correction) or ``absolute`` (PPO from scratch)."""
+    residual_scale: float = 0.3
+    """A full residual adds this fraction of (v_max, w_max)."""
+    centralised: bool = False
+    """One slot per formation with the joint observation and action, instead of one per robot."""
+    dt: float = 0.01
+    """Control period, s."""
+    n_steps: int = 64
+    """PPO rollout length per slot."""
+    batch_size: int = 1024
+    """PPO minibatch size."""
+    n_epochs: int = 5
+    """PPO epochs per rollout."""
+    learning_rate: float = 3e-4
+    """Adam learning rate."""
+    gamma: float = 0.995
+    """Discount factor (per 10 ms step)."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_range: float = 0.2
+    """PPO clip range."""
+    ent_coef: float = 0.0
+    """Entropy bonus."""
+    log_std_init: float = -2.0
+    """Initial log standard deviation of the Gaussian policy (small: start near the baseline)."""
+    net_arch: list = field(default_factory=lambda: [128, 128])
+    """Hidden layers of the policy and value networks."""
+    critic_warmup_steps: int = 0
+    """Agent-steps at the start during which only the critic learns (the actor is frozen)."""
+    seed: int = 0
+    """Seed of PPO and of the training envs."""
+    checkpoint_freq: int = 100_000
+    """Agent-steps between checkpoints."""
+    eval_freq: int = 250_000
+    """Agent-steps between evaluations on held-out test seeds (0: none)."""
+    eval_seeds: int = 5
+    """How many of the documented test seeds each periodic evaluation uses."""
+    out: str = "runs/residual_ppo"
+    """Output folder."""
+    resume: bool = False
+    """Continue from ``<out>/checkpoints/last.zip``, keeping the step count."""
+    progress_bar: bool = False
+    """SB3's progress bar (needs tqdm and rich)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """One ``--flag`` per field of :class:`Args`, its help text the field's docstring."""
+    import ast
+    import inspect
+
+    docs: dict[str, str] = {}
+    tree = ast.parse(inspect.getsource(Args))
+    body = tree.body[0].body
+    for node, nxt in zip(body, body[1:] + [None]):
+        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+            docs[node.target.id] = nxt.value.value
+    ap = argparse.ArgumentParser(prog="python -m train.residual_ppo", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog=__doc__.split("\n\n", 1)[1])
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if isinstance(default, bool):
+            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=docs.get(f.name))
+        elif isinstance(default, list):
+            ap.add_argument(flag, type=int, nargs="+", default=default, help=docs.get(f.name))
+        else:
+            ap.add_argument(flag, type=type(default), default=default, help=docs.get(f.name))
+    return ap
+
+
+def check_args(a: Args) -> None:
+    if a.action_mode not in ("residual", "absolute"):
+        raise ValueError(f"--action-mode must be 'residual' or 'absolute', got {a.action_mode!r}")
+    for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "checkpoint_freq", "eval_seeds"):
+        if getattr(a, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(a, name)}")
+    if a.eval_freq < 0 or a.critic_warmup_steps < 0:
+        raise ValueError("--eval-freq and --critic-warmup-steps must be >= 0")
+
+
+def make_venv(a: Args):
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from vs_formation_env.vector import FormationVecEnv
+
+    venv = FormationVecEnv(a.scenario, n_envs=a.n_envs, centralised=a.centralised, action_mode=a.action_mode,
+                           residual_scale=a.residual_scale, dt=a.dt)
+    venv.seed(a.seed)
+    return VecMonitor(venv)
+
+
+def new_model(a: Args, venv):
+    import torch
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", venv, n_steps=a.n_steps, batch_size=a.batch_size, n_epochs=a.n_epochs,
+                learning_rate=a.learning_rate, gamma=a.gamma, gae_lambda=a.gae_lambda, clip_range=a.clip_range,
+                ent_coef=a.ent_coef, seed=a.seed, tensorboard_log=os.path.join(a.out, "tb"), verbose=0,
+                policy_kwargs=dict(net_arch=list(a.net_arch), log_std_init=a.log_std_init), device="cpu")
+    if a.action_mode == "residual":
+        with torch.no_grad():  # mean output exactly zero: the first policy is C1
+            model.policy.action_net.weight.zero_()
+            model.policy.action_net.bias.zero_()
+    return model
+
+
+def save_atomic(model, path: str) -> None:
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with atomic_path(path) as tmp:
+        model.save(tmp)
+        produced = tmp if os.path.exists(tmp) and os.path.getsize(tmp) > 0 else tmp + ".zip"
+        if produced != tmp:
+            os.replace(produced, tmp)
+
+
+def callbacks(a: Args):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class FormationLog(BaseCallback):
+        """Our metrics to TensorBoard, and periodic checkpoints (atomic), and the critic warm-up."""
+
+        def __init__(self):
+            super().__init__()
+            self.last_ckpt = 0
+            self.last_eval = 0
+            self.frozen = False
+
+        def _on_training_start(self) -> None:
+            self.last_ckpt = self.last_eval = self.num_timesteps
+            self._set_actor_frozen(self.num_timesteps < a.critic_warmup_steps)
+
+        def _set_actor_frozen(self, frozen: bool) -> None:
+            pol = self.model.policy
+            actor = list(pol.mlp_extractor.policy_net.parameters()) + list(pol.action_net.parameters()) + [pol.log_std]
+            for p in actor:
+                p.requires_grad_(not frozen)
+            self.frozen = frozen
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", []):
+                m = info.get("formation")
+                if m is not None:
+                    self.logger.record_mean("formation/f_obj_integral", m["f_obj_integral"])
+                    self.logger.record_mean("formation/collisions", m["collisions"])
+                    self.logger.record_mean("formation/completed", float(m["completed"]))
+                    self.logger.record_mean("formation/stuck_robots", m["stuck_robots"])
+            if self.frozen and self.num_timesteps >= a.critic_warmup_steps:
+                self._set_actor_frozen(False)
+            if self.num_timesteps - self.last_ckpt >= a.checkpoint_freq:
+                self.last_ckpt = self.num_timesteps
+                save_atomic(self.model, os.path.join(a.out, "checkpoints", f"step_{self.num_timesteps}.zip"))
+                save_atomic(self.model, os.path.join(a.out, "checkpoints", "last.zip"))
+            if a.eval_freq and self.num_timesteps - self.last_eval >= a.eval_freq:
+                self.last_eval = self.num_timesteps
+                evaluate_model(self.model, a, os.path.join(a.out, "eval", f"step_{self.num_timesteps}"),
+                               seeds=list(TEST_SEEDS[:a.eval_seeds]), figures=False)
+            return True
+
+    return FormationLog()
+
+
+def evaluate_model(model, a: Args, out: str, seeds: list[int], figures: bool = True) -> list[dict]:
+    """The learned policy beside C1 (and C2) on test seeds of the training level, via the baselines harness."""
+    from baselines.evaluate import Job, run_and_write
+
+    from vs_formation_env import random_field
+
+    from .policy import LearnedPolicy, env_options
+
+    parts = a.scenario.split("_")
+    if len(parts) == 3 and parts[0] == "random":
+        label = f"random_{parts[1]}_test"
+        scenarios = [random_field(parts[1], s, "test", dt=a.dt) for s in seeds]
+    else:
+        from vs_formation_env import get_scenario
+
+        label = a.scenario
+        scenarios = [get_scenario(a.scenario, dt=a.dt)] * len(seeds)
+    opts = env_options({"action_mode": a.action_mode, "residual_scale": a.residual_scale})
+    law = scenarios[0].path_law
+    jobs = [Job(label, scenarios, seeds, "c1", law), Job(label, scenarios, seeds, "c2", law),
+            Job(label, scenarios, seeds, "ppo", law, factory=lambda: LearnedPolicy(model, opts, a.centralised))]
+    os.makedirs(out, exist_ok=True)
+    return run_and_write(jobs, out, {"model_steps": int(model.num_timesteps), "train": dataclasses.asdict(a)},
+                         figures=figures, quiet=True)
+
+
+def train(a: Args) -> int:
+    check_args(a)
+    os.makedirs(a.out, exist_ok=True)
+    ckpt = os.path.join(a.out, "checkpoints", "last.zip")
+    venv = make_venv(a)
+    if a.resume:
+        model = load_model(ckpt, env=venv, device="cpu", tensorboard_log=os.path.join(a.out, "tb"))
+    else:
+        model = new_model(a, venv)
+    write_json(os.path.join(a.out, CONFIG_NAME), dataclasses.asdict(a))
+    start = model.num_timesteps
+    remaining = a.total_timesteps - start
+    t0 = time.perf_counter()
+    try:
+        if remaining > 0:
+            model.learn(remaining, callback=callbacks(a), reset_num_timesteps=not a.resume,
+                        progress_bar=a.progress_bar, tb_log_name="ppo")
+    except KeyboardInterrupt:
+        save_atomic(model, ckpt)
+        print(f"interrupted at {model.num_timesteps} steps; saved {ckpt} (continue with --resume)", file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - t0
+    save_atomic(model, ckpt)
+    save_atomic(model, os.path.join(a.out, "model.zip"))
+    runs = evaluate_model(model, a, os.path.join(a.out, "eval_final"), seeds=list(TEST_SEEDS), figures=True) \
+        if a.eval_freq else []
+    write_json(os.path.join(a.out, "train_summary.json"),
+               {"steps": int(model.num_timesteps), "wall_clock_s": wall,
+                "agent_steps_per_s": (model.num_timesteps - start) / wall if wall > 0 else None,
+                "eval_runs": len(runs)})
+    print(f"trained to {model.num_timesteps} steps in {wall:.0f} s; wrote {a.out}/model.zip")
+    return 0
+
+
+def main(argv=None) -> int:
+    ns = build_parser().parse_args(argv)
+    args = Args(**vars(ns))
+    try:
+        return train(args)
+    except (ValueError, CheckpointError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

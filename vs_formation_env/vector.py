@@ -1,0 +1,143 @@
+"""A Stable-Baselines3 ``VecEnv`` over the batched simulator (no SuperSuit in between).
+
+Per-robot mode (default, parameter sharing): each robot of each of the B envs
+is one slot, so ``num_envs = B * N``; slot ``b * N + i`` is robot ``i`` of env
+``b``, its observation is robot i's (``ObsLayout``) and its reward robot i's.
+Centralised mode: one slot per env, with the joint observation and action.
+
+Actions are the normalised ``[-1, 1]^2`` per robot: times the limits in
+absolute mode, the residual on C1 in residual mode (zero reproduces C1).
+
+When env ``b``'s episode ends, all its slots are done together; their infos
+hold ``terminal_observation`` and ``TimeLimit.truncated`` (True when the
+episode was cut by the clock, not ended by a collision), ``formation`` (the
+run's metrics, :mod:`vs_formation_env.metrics`), and env ``b`` is reset at
+once: the returned observation is the new episode's first. ``seed(k)``
+seeds the next reset: env ``b`` gets the seed of its first slot.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+try:
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+except ImportError as exc:  # pragma: no cover - exercised only without the train extra
+    raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install "vs-formation-env[train]"') from exc
+
+from .env import EnvOptions, FormationCore, split_overrides
+from .metrics import EpisodeMetrics
+from .scenarios import get_scenario_source
+
+
+class FormationVecEnv(VecEnv):
+    """B formation envs as an SB3 VecEnv.
+
+    :param scenario: as for ``parallel_env`` (a name, a TOML file, ``random_<level>_<split>``, ...).
+    :param n_envs: B, the number of simulated formations.
+    :param centralised: one slot per env with joint observation/action instead of one per robot.
+    :param overrides: scenario fields and :class:`EnvOptions` fields, e.g. ``action_mode="residual"``.
+    """
+
+    def __init__(self, scenario="random_medium_train", n_envs: int = 16, centralised: bool = False, **overrides):
+        scenario_kw, option_kw = split_overrides(overrides)
+        self.options = EnvOptions(**option_kw)
+        self.core = FormationCore(get_scenario_source(scenario, **scenario_kw), n_envs, self.options)
+        self.n_formations, self.n_robots = self.core.sim.n_envs, self.core.sim.n_robots
+        self.centralised = bool(centralised)
+        sc = self.core.sim.scenarios[0]
+        lo, hi = self.core.layout.bounds(sc.v_max, sc.w_max)
+        per = 1 if not centralised else self.n_robots
+        obs_space = spaces.Box(np.tile(lo, per), np.tile(hi, per), dtype=np.float32)
+        act_space = spaces.Box(-1.0, 1.0, (2 * per,), dtype=np.float32)
+        slots = self.n_formations * (1 if centralised else self.n_robots)
+        self.render_mode = None
+        super().__init__(slots, obs_space, act_space)
+        self.metrics = EpisodeMetrics(self.n_formations, self.n_robots)
+        self._actions: np.ndarray | None = None
+        self._started = False
+
+    # -- layout of slots ------------------------------------------------------------------
+    def _to_slots(self, per_robot: np.ndarray) -> np.ndarray:
+        """(B, N, ...) -> (num_envs, ...)."""
+        B, N = self.n_formations, self.n_robots
+        if self.centralised:
+            return per_robot.reshape(B, -1) if per_robot.ndim > 2 else per_robot.sum(axis=1)
+        return per_robot.reshape(B * N, *per_robot.shape[2:])
+
+    def _obs(self) -> np.ndarray:
+        return self._to_slots(self.core.observations())
+
+    # -- VecEnv API -----------------------------------------------------------------------
+    def reset(self):
+        seeds = None
+        if any(s is not None for s in self._seeds):
+            per = 1 if self.centralised else self.n_robots
+            seeds = [int(self._seeds[b * per]) if self._seeds[b * per] is not None else b
+                     for b in range(self.n_formations)]
+        rec = self.core.reset(seed=seeds)
+        self.metrics.reset(record=rec)
+        self._reset_seeds()
+        self._reset_options()
+        self._started = True
+        return self._obs()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if not self._started:
+            raise RuntimeError("reset() the VecEnv before stepping it")
+        a = np.asarray(self._actions, dtype=np.float64).reshape(self.n_formations, self.n_robots, 2)
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
+        core = self.core
+        rec = core.step(core.to_physical(core.from_normalised(a)))
+        rewards = core.rewards(rec)
+        self.metrics.update(rec, core.sim.dt)
+        terminated, truncated = core.clock.update(rec)
+        done_envs = np.flatnonzero(terminated | truncated)
+        obs = self._obs()
+        per = 1 if self.centralised else self.n_robots
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        dones = np.zeros(self.num_envs, dtype=bool)
+        if done_envs.size:
+            summaries = {int(b): self.metrics.summary(int(b)) for b in done_envs}
+            core.reset(env_ids=done_envs)
+            self.metrics.reset(done_envs, core.sim.record)
+            fresh = self._obs()
+            for b in done_envs:
+                for q in range(b * per, (b + 1) * per):
+                    dones[q] = True
+                    infos[q]["terminal_observation"] = obs[q].copy()  # obs[q] is overwritten below
+                    infos[q]["TimeLimit.truncated"] = bool(truncated[b] and not terminated[b])
+                    infos[q]["formation"] = summaries[int(b)]
+                obs[b * per:(b + 1) * per] = fresh[b * per:(b + 1) * per]
+        return obs, self._to_slots(rewards), dones, infos  # float64: returns equal the env's exactly
+
+    def close(self) -> None:
+        pass
+
+    def baseline_actions(self) -> np.ndarray:
+        """C1's actions for the current state, in the normalised action space of the slots."""
+        lim = self.core.limits()
+        if self.options.action_mode == "residual":
+            return np.zeros((self.num_envs, self.action_space.shape[0]), dtype=np.float32)
+        return self._to_slots(np.clip(self.core.base / lim, -1, 1)).astype(np.float32)
+
+    # attributes and methods are those of this VecEnv itself: there are no sub-envs
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        result = getattr(self, method_name)(*method_args, **method_kwargs)  # once: there is one batched env
+        return [result for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
