@@ -37,7 +37,7 @@ class Args:
 
     scenario: str = "random_medium_train"
     """Training scenario: a name, a TOML file, or ``random_<level>_train`` (a new field per episode)."""
-    total_timesteps: int = 1_000_000
+    total_timesteps: int = 3_000_000
     """Agent-steps in total (one step of one robot is one agent-step)."""
     n_envs: int = 32
     """Formations simulated in parallel (slots = n_envs x robots)."""
@@ -75,7 +75,7 @@ class Args:
     """Seed of PPO and of the training envs."""
     checkpoint_freq: int = 100_000
     """Agent-steps between checkpoints."""
-    eval_freq: int = 250_000
+    eval_freq: int = 1_000_000
     """Agent-steps between evaluations on held-out test seeds (0: none)."""
     eval_seeds: int = 5
     """How many of the documented test seeds each periodic evaluation uses."""

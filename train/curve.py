@@ -1,0 +1,72 @@
+"""``python -m train.curve RUN_DIR [--out PNG]``: the learning curve of a training run.
+
+Reads the periodic evaluations ``RUN_DIR/eval/step_*/results.json`` (and
+``eval_final``) and plots the learned policy's mean F_obj integral and
+completion rate on the held-out test seeds against C1's, over agent-steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import sys
+
+import numpy as np
+
+from vs_formation_env.io import atomic_path
+
+
+def points(run: str) -> list[tuple[int, dict]]:
+    out = []
+    for path in glob.glob(os.path.join(run, "eval", "step_*", "results.json")):
+        step = int(os.path.basename(os.path.dirname(path)).split("_")[1])
+        with open(path, encoding="utf-8") as fh:
+            out.append((step, json.load(fh)))
+    return sorted(out, key=lambda p: p[0])
+
+
+def mean_of(data: dict, policy: str, key: str) -> float:
+    vals = [float(r["metrics"][key]) for r in data["runs"] if r["policy"] == policy and r["metrics"][key] is not None]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", help="a train.residual_ppo output folder")
+    ap.add_argument("--out", help="PNG path (default RUN/learning_curve.png)")
+    args = ap.parse_args(argv)
+    pts = points(args.run)
+    if not pts:
+        print(f"error: no evaluations under {args.run}/eval", file=sys.stderr)
+        return 2
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [0] + [s for s, _ in pts]
+    first = pts[0][1]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    c1_f, c1_c = mean_of(first, "c1", "f_obj_integral"), mean_of(first, "c1", "completed")
+    a1.plot(steps, [c1_f] + [mean_of(d, "ppo", "f_obj_integral") for _, d in pts], "o-", label="residual PPO")
+    a1.axhline(c1_f, color="k", ls="--", label="C1 (the paper's controller)")
+    a1.set_ylabel("mean F_obj integral")
+    a1.legend()
+    a2.plot(steps, [c1_c] + [mean_of(d, "ppo", "completed") for _, d in pts], "o-")
+    a2.axhline(c1_c, color="k", ls="--")
+    a2.set_ylabel("completed (fraction)")
+    a2.set_xlabel("agent-steps")
+    n = sum(1 for r in first["runs"] if r["policy"] == "c1")
+    a1.set_title(f"{os.path.basename(os.path.normpath(args.run))}: {n} held-out test seeds per point")
+    fig.tight_layout()
+    out = args.out or os.path.join(args.run, "learning_curve.png")
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=100)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
