@@ -176,7 +176,7 @@ def run_job(job: Job, record: bool, progress=None):
     metrics, traj = vfe.rollout(sim, policy, seed=job.seeds, record_trajectory=record,
                                 progress=progress)
     runs = [dict(scenario=job.label, policy=job.policy_spec, law=job.law, seed=int(seed),
-                 n_robots=sim.n_robots, metrics=m) for seed, m in zip(job.seeds, metrics)]
+                 n_robots=sim.n_robots, metrics=m) for seed, m in zip(job.seeds, metrics, strict=True)]
     return runs, (traj.arrays() if traj is not None else None), sim
 
 

@@ -37,7 +37,8 @@ def sampler(n_robots: int):
         obstacles = []
         for _ in range(int(rng.integers(0, 21))):
             r = float(rng.uniform(0.05, 0.6))
-            obstacles.append((float(rng.uniform(-4, 4)), float(rng.uniform(-4, 4)), r, r + float(rng.uniform(0.02, 0.5))))
+            x, y = float(rng.uniform(-4, 4)), float(rng.uniform(-4, 4))
+            obstacles.append((x, y, r, r + float(rng.uniform(0.02, 0.5))))
         return vfe.Scenario(
             name="soak", path={"kind": "piecewise", "start": [0, 0], "heading": float(rng.uniform(-3, 3)),
                                "moves": moves, "speed": float(rng.uniform(0.1, 0.6))},

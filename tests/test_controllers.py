@@ -113,7 +113,7 @@ def test_act_twice_for_one_state_advances_nothing():
     sc = single_obstacle_scenario(Obstacle(1.0, 0.22, 0.2, 0.3))
     sims = [FormationSim(sc) for _ in range(2)]
     pols = [C1Policy() for _ in range(2)]
-    for sim, pol in zip(sims, pols):
+    for sim, pol in zip(sims, pols, strict=True):
         sim.reset()
         pol.reset(sim)
     for _ in range(600):

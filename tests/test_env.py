@@ -58,7 +58,7 @@ def test_render_test_and_frames_move():
 def test_max_cycles_truncation():
     e = vfe.parallel_env("paper_set1", max_steps=7)
     e.reset(seed=0)
-    for k in range(7):
+    for _ in range(7):
         _, _, te, tr, _ = e.step({a: np.zeros(2) for a in e.agents})
     assert all(tr.values()) and not any(te.values()) and e.agents == []
     with pytest.raises(RuntimeError, match="after the episode ended"):
@@ -85,7 +85,7 @@ def assert_same(a, b):
             assert_same(a[k], b[k])
     elif isinstance(a, (tuple, list)):
         assert len(a) == len(b)
-        for x, y in zip(a, b):
+        for x, y in zip(a, b, strict=True):
             assert_same(x, y)
     elif isinstance(a, np.ndarray):
         np.testing.assert_array_equal(a, b)
@@ -108,7 +108,7 @@ def test_zero_residual_reproduces_c1_bit_for_bit():
     zero = rollout(res_env, 0, lambda e: type("Z", (), {"act": lambda self, o: {a: np.zeros(2) for a in e.agents}})(),
                    steps=4000)
     assert len(c1) == len(zero) and len(c1) > 3000
-    for x, y in zip(c1[1:], zero[1:]):
+    for x, y in zip(c1[1:], zero[1:], strict=True):
         assert_same(x[1:], y[1:])  # rewards, terminations, truncations, infos
         # observations differ only in the last-action slot (residual actions are not physical)
         assert_same(x[0], y[0])

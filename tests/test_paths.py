@@ -22,7 +22,7 @@ def interior_points(path, n=25):
     starts = path.table[:, paths.S0]
     durs = path.table[:, paths.DURATION]
     pts = []
-    for s0, d in zip(starts, durs):
+    for s0, d in zip(starts, durs, strict=True):
         pts.extend(np.linspace(s0 + 0.1 * d, s0 + 0.9 * d, max(2, n // len(starts))))
     return np.array(pts)
 

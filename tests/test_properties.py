@@ -134,4 +134,4 @@ def test_reference_stays_finite_when_eta_toggles_every_step():
         assert np.isfinite(pol.reference).all()
         etas.append(bool(sim.record.eta[0, 0]))
         sim.step(np.array([[[0.1 if k % 2 == 0 else -0.1, 0.0]]]))
-    assert sum(a != b for a, b in zip(etas, etas[1:])) > 150  # it really toggled
+    assert sum(a != b for a, b in zip(etas, etas[1:], strict=False)) > 150  # it really toggled

@@ -12,26 +12,11 @@ import numpy as np
 
 import vs_formation_env as vfe
 
-ROLLOUT = textwrap.dedent("""
-    import hashlib, sys
-    import numpy as np
-    import vs_formation_env as vfe
-    env = vfe.parallel_env("random_medium_train", init_pos_noise=0.05, init_heading_noise=0.1)
-    obs, _ = env.reset(seed=int(sys.argv[1]))
-    h = hashlib.sha256()
-    pol = vfe.scripted_policy("c1", env)
-    for _ in range(600):
-        if not env.agents:
-            break
-        obs, rew, *_ = env.step(pol.act(obs))
-        for a in sorted(obs):
-            h.update(obs[a].tobytes())
-            h.update(np.float64(rew[a]).tobytes())
-    print(h.hexdigest())
-""")
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def digest_here(seed: int) -> str:
+    """A hash of a C1 rollout's observations and rewards (run here and in fresh processes)."""
     env = vfe.parallel_env("random_medium_train", init_pos_noise=0.05, init_heading_noise=0.1)
     obs, _ = env.reset(seed=seed)
     h = hashlib.sha256()
@@ -47,9 +32,9 @@ def digest_here(seed: int) -> str:
 
 
 def test_same_seed_is_bit_identical_across_processes():
-    run = [sys.executable, "-c", ROLLOUT, "17"]
-    a = subprocess.run(run, capture_output=True, text=True, check=True).stdout.strip()
-    b = subprocess.run(run, capture_output=True, text=True, check=True).stdout.strip()
+    run = [sys.executable, "-c", "from tests.test_reliability import digest_here; print(digest_here(17))"]
+    a = subprocess.run(run, capture_output=True, text=True, check=True, cwd=ROOT).stdout.strip()
+    b = subprocess.run(run, capture_output=True, text=True, check=True, cwd=ROOT).stdout.strip()
     assert a == b == digest_here(17)
     assert digest_here(18) != a
 

@@ -26,7 +26,7 @@ def test_batch_equals_separate_runs_bit_for_bit(batch):
         alone = FormationSim(sampler, n_envs=1)
         # env b of the batch was seeded with seed + b
         alone_run = run(alone, 150, seed=3 + b)
-        for (p, r, e), (p1, r1, e1) in zip(together, alone_run):
+        for (p, r, e), (p1, r1, e1) in zip(together, alone_run, strict=True):
             np.testing.assert_array_equal(p[b], p1[0])
             np.testing.assert_array_equal(r[b], r1[0])
             np.testing.assert_array_equal(e[b], e1[0])

@@ -35,7 +35,7 @@ def test_vecenv_auto_reset_fills_terminal_observation_and_truncation():
     v = FormationVecEnv("paper_set1", n_envs=2, max_steps=5)
     v.seed(0)
     first = v.reset()
-    for k in range(5):
+    for _ in range(5):
         obs, rew, done, infos = v.step(np.zeros((6, 2), dtype=np.float32))
     assert done.all()
     assert all(i["TimeLimit.truncated"] for i in infos)

@@ -95,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     docs: dict[str, str] = {}
     tree = ast.parse(inspect.getsource(Args))
     body = tree.body[0].body
-    for node, nxt in zip(body, body[1:] + [None]):
+    for node, nxt in zip(body, body[1:] + [None], strict=True):
         if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
             docs[node.target.id] = nxt.value.value
     ap = argparse.ArgumentParser(prog="python -m train.residual_ppo", description=__doc__.split("\n\n")[0],
@@ -207,7 +207,6 @@ def callbacks(a: Args):
 def evaluate_model(model, a: Args, out: str, seeds: list[int], figures: bool = True) -> list[dict]:
     """The learned policy beside C1 (and C2) on test seeds of the training level, via the baselines harness."""
     from baselines.evaluate import Job, run_and_write
-
     from vs_formation_env import random_field
 
     from .policy import LearnedPolicy, env_options

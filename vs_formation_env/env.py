@@ -12,12 +12,12 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from ._jit import jit
 from .config import FIELD_NAMES, Scenario, check_choice, check_int, check_number, reject_unknown
 from .controllers import C1Gains, C1Policy
 from .observation import ObsLayout, build_observations
 from .rollout import EpisodeClock
 from .scenarios import get_scenario_source
-from ._jit import jit
 from .sim import E_SDOT, P_DT, R_E, R_GAMMA_OBS, R_GAMMA_ROB, FormationSim
 
 ACTION_MODES = ("absolute", "residual")
@@ -209,7 +209,8 @@ class FormationParallelEnv(ParallelEnv):
     ## Info
     Per robot: ``pose``, ``desired_pose``, ``reference_pose``, ``gamma``,
     ``formation_error``, ``tracking_term``, ``obstacle_clearance``,
-    ``robot_clearance`` (``None`` when there is no obstacle / no other robot), ``collided``; and ``team`` with ``f_obj``, ``V``, ``F``,
+    ``robot_clearance`` (``None`` when there is no obstacle / no other robot), ``collided``;
+    and ``team`` with ``f_obj``, ``V``, ``F``,
     ``s``, ``sdot``, ``t``, ``at_end``.
 
     ## Arguments

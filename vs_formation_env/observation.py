@@ -129,6 +129,28 @@ class ObsLayout:
 
 
 @jit
+def _nearest(points, count, x, y, exclude, k):
+    """Indices of the ``k`` rows of ``points[:count]`` nearest to ``(x, y)`` (columns 0, 1), nearest
+    first, skipping row ``exclude``; -1 where fewer exist."""
+    out = np.full(k, -1, dtype=np.int64)
+    used = np.zeros(max(count, 1), dtype=np.bool_)
+    if 0 <= exclude < count:
+        used[exclude] = True
+    for q in range(k):
+        best, best_d = -1, np.inf
+        for m in range(count):
+            if not used[m]:
+                d2 = (points[m, 0] - x) ** 2 + (points[m, 1] - y) ** 2
+                if d2 < best_d:
+                    best, best_d = m, d2
+        if best < 0:
+            break
+        used[best] = True
+        out[q] = best
+    return out
+
+
+@jit
 def _neighbour(o, at, c, s, ox, oy, r, R, gamma_cap):
     """Write one neighbour (relative position ``(ox, oy)`` in the world frame) at ``o[at:at+6]``."""
     o[at] = _clip(c * ox + s * oy, POS_RANGE)
@@ -168,40 +190,20 @@ def _obs_kernel(pose, rec, env, params, obst, nobst, ref, last_action, c1_action
             o[14] = min(max(env[b, E_S] / params[b, P_S_END], 0.0), 1.0)
             o[15] = _clip(env[b, E_SDOT], 1.0)
             at = 16
-            # K nearest obstacles, by centre distance
-            used = np.zeros(max(m_count, 1), dtype=np.bool_)
-            for k in range(k_obs):
-                best, best_d = -1, np.inf
-                for m in range(m_count):
-                    if not used[m]:
-                        d2 = (obst[b, m, 0] - x) ** 2 + (obst[b, m, 1] - y) ** 2
-                        if d2 < best_d:
-                            best, best_d = m, d2
-                if best < 0:
-                    for f in range(6):
-                        o[at + f] = 0.0
+            # K nearest obstacles, then K nearest other robots, by centre distance
+            for m in (_nearest(obst[b], m_count, x, y, -1, k_obs)):
+                if m >= 0:
+                    _neighbour(o, at, c, s, obst[b, m, 0] - x, obst[b, m, 1] - y, obst[b, m, 2] + infl,
+                               obst[b, m, 3] + infl, gamma_cap)
                 else:
-                    used[best] = True
-                    ox, oy = obst[b, best, 0] - x, obst[b, best, 1] - y
-                    r_eff, R_eff = obst[b, best, 2] + infl, obst[b, best, 3] + infl
-                    _neighbour(o, at, c, s, ox, oy, r_eff, R_eff, gamma_cap)
+                    o[at:at + 6] = 0.0
                 at += 6
-            usedr = np.zeros(n, dtype=np.bool_)
-            usedr[i] = True
             rr, rR = params[b, P_ROBOT_R] + infl, params[b, P_ROBOT_BIG_R] + infl
-            for k in range(k_rob):
-                best, best_d = -1, np.inf
-                for j in range(n):
-                    if not usedr[j]:
-                        d2 = (pose[b, j, 0] - x) ** 2 + (pose[b, j, 1] - y) ** 2
-                        if d2 < best_d:
-                            best, best_d = j, d2
-                if best < 0:
-                    for f in range(6):
-                        o[at + f] = 0.0
+            for j in (_nearest(pose[b], n, x, y, i, k_rob)):
+                if j >= 0:
+                    _neighbour(o, at, c, s, pose[b, j, 0] - x, pose[b, j, 1] - y, rr, rR, gamma_cap)
                 else:
-                    usedr[best] = True
-                    _neighbour(o, at, c, s, pose[b, best, 0] - x, pose[b, best, 1] - y, rr, rR, gamma_cap)
+                    o[at:at + 6] = 0.0
                 at += 6
             if include_c1:
                 o[at] = _clip(c1_action[b, i, 0], vmax)
