@@ -18,7 +18,25 @@ from .controllers import C1Gains, C1Policy
 from .observation import ObsLayout, build_observations
 from .rollout import EpisodeClock
 from .scenarios import get_scenario_source
-from .sim import E_SDOT, P_DT, R_E, R_GAMMA_OBS, R_GAMMA_ROB, FormationSim
+from .sim import (
+    E_AT_END,
+    E_F,
+    E_FOBJ,
+    E_S,
+    E_SDOT,
+    E_V,
+    P_DT,
+    R_CLEAR_OBS,
+    R_CLEAR_ROB,
+    R_E,
+    R_GAMMA_OBS,
+    R_GAMMA_ROB,
+    R_THD,
+    R_XD,
+    R_XI_TH,
+    R_XI_X,
+    FormationSim,
+)
 
 ACTION_MODES = ("absolute", "residual")
 #: Keys of ``reset(options=...)``: ``poses``, an ``(N, 3)`` array of start poses (x, y, theta).
@@ -85,9 +103,8 @@ def split_overrides(overrides: dict) -> tuple[dict, dict]:
             {k: v for k, v in overrides.items() if k in OPTION_NAMES})
 
 
-def _finite_or_none(values) -> list:
-    """Floats, with ``None`` where the value is infinite (nothing to be clear of)."""
-    return [v if np.isfinite(v) else None for v in values.tolist()]
+#: record columns read into each robot's info, in this order
+_INFO_COLUMNS = [R_GAMMA_OBS, R_GAMMA_ROB, R_E, R_CLEAR_OBS, R_CLEAR_ROB]
 
 
 @jit
@@ -342,15 +359,19 @@ class FormationParallelEnv(ParallelEnv):
     def _infos(self, rec):
         """Info dicts; arrays are read-only views of the step's record (never recycled while held)."""
         ref = self.core.c1.reference[0].copy()
-        team = {"f_obj": float(rec.f_obj[0]), "V": float(rec.V[0]), "F": float(rec.F[0]), "s": float(rec.s[0]),
-                "sdot": float(rec.sdot[0]), "t": float(rec.t[0]), "at_end": bool(rec.at_end[0])}
-        pose, desired, xi = rec.pose[0], rec.desired_pose[0], rec.formation_error[0]
-        gamma, e = rec.gamma[0].tolist(), rec.tracking_term[0].tolist()
-        c_obs, c_rob = _finite_or_none(rec.obstacle_clearance[0]), _finite_or_none(rec.robot_clearance[0])
+        env = rec.env[0].tolist()
+        team = {"f_obj": env[E_FOBJ], "V": env[E_V], "F": env[E_F], "s": env[E_S], "sdot": env[E_SDOT],
+                "t": float(rec.t[0]), "at_end": env[E_AT_END] != 0.0}
+        robot = rec.robot[0]
+        pose, desired, xi = rec.pose[0], robot[:, R_XD:R_THD + 1], robot[:, R_XI_X:R_XI_TH + 1]
+        rows = robot[:, _INFO_COLUMNS].tolist()  # one conversion for every scalar of every robot
         hit = rec.collided[0].tolist()
+        inf = float("inf")
         return {a: {"pose": pose[i], "desired_pose": desired[i], "reference_pose": ref[i, :3],
-                    "gamma": gamma[i], "formation_error": xi[i], "tracking_term": e[i],
-                    "obstacle_clearance": c_obs[i], "robot_clearance": c_rob[i], "collided": hit[i], "team": team}
+                    "gamma": rows[i][0] + rows[i][1], "formation_error": xi[i], "tracking_term": rows[i][2],
+                    "obstacle_clearance": rows[i][3] if rows[i][3] != inf else None,
+                    "robot_clearance": rows[i][4] if rows[i][4] != inf else None,
+                    "collided": hit[i], "team": team}
                 for i, a in enumerate(self.possible_agents)}
 
     def baseline_actions(self) -> dict:

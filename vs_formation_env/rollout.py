@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._jit import jit
 from .metrics import EpisodeMetrics
-from .sim import FormationSim
+from .sim import E_AT_END, FormationSim
 
 
 @dataclass
@@ -69,14 +70,25 @@ class EpisodeClock:
 
     def update(self, rec) -> tuple[np.ndarray, np.ndarray]:
         """``(terminated, truncated)``, each ``(B,)``, after a step whose record is ``rec``."""
-        self.reached_at = np.where(np.isinf(self.reached_at) & rec.at_end, rec.t, self.reached_at)
-        if self.terminate_on_collision:
-            terminated = rec.collided.any(axis=1)
-        else:
-            terminated = np.zeros(self.sim.n_envs, dtype=bool)
-        settled = rec.t - self.reached_at >= self.settle - 1e-9  # reached_at is inf before the end
-        truncated = (settled | (rec.steps >= self.step_limit)) & ~terminated
+        terminated = np.empty(self.sim.n_envs, dtype=np.bool_)
+        truncated = np.empty(self.sim.n_envs, dtype=np.bool_)
+        _clock_kernel(rec.t, rec.steps, rec.env, rec.collided, self.reached_at, self.settle, self.step_limit,
+                      self.terminate_on_collision, terminated, truncated)
         return terminated, truncated
+
+
+@jit
+def _clock_kernel(t, steps, env, collided, reached_at, settle, step_limit, on_collision, terminated, truncated):
+    for b in range(t.shape[0]):
+        if env[b, E_AT_END] != 0.0 and reached_at[b] == np.inf:
+            reached_at[b] = t[b]
+        hit = False
+        if on_collision:
+            for i in range(collided.shape[1]):
+                hit = hit or collided[b, i]
+        terminated[b] = hit
+        settled = t[b] - reached_at[b] >= settle[b] - 1e-9  # reached_at is inf before the end
+        truncated[b] = (settled or steps[b] >= step_limit[b]) and not hit
 
 
 def rollout(sim: FormationSim, policy, seed: int | None = 0, stop_on_collision: bool = False,
