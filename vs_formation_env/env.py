@@ -267,7 +267,6 @@ class FormationParallelEnv(ParallelEnv):
         sc = self.core.sim.scenarios[0]
         self.possible_agents = [f"robot_{i}" for i in range(sc.n_robots)]
         self.agents: list[str] = []
-        self._v_max, self._w_max = sc.v_max, sc.w_max
         lo, hi = self.options.layout.bounds(sc.v_max, sc.w_max)
         self._obs_space = spaces.Box(lo, hi, dtype=np.float32)
         if self.options.action_mode == "residual":
