@@ -386,7 +386,7 @@ class FormationParallelEnv(ParallelEnv):
         from .render import Renderer
 
         if self._renderer is None:
-            self._renderer = Renderer(self.scenario, self.render_mode)
+            self._renderer = Renderer(self.render_mode)
         return self._renderer.draw(self.core.sim, self.core.c1.reference, 0)
 
     def close(self):

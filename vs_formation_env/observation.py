@@ -42,9 +42,6 @@ VEL_FACTOR = 10.0
 #: Radii are clipped to [0, RADIUS_RANGE] m.
 RADIUS_RANGE = 10.0
 
-_NEIGHBOUR_FIELDS = ("rel_x", "rel_y", "r", "R", "gamma", "mask")
-
-
 @dataclass(frozen=True)
 class ObsLayout:
     """Where each quantity sits in a robot's observation vector.
@@ -105,7 +102,7 @@ class ObsLayout:
         return lo, hi
 
     def table(self) -> list[tuple]:
-        """Rows ``(index range, name, meaning, unit, low, high)`` for the docs."""
+        """Rows ``(index range, name, meaning, unit)`` for the docs."""
         meanings = {
             "formation_error": ("xi_x, xi_y (eq. 15), sin xi_th, cos xi_th: place-holder minus robot", "m, m, -, -"),
             "reference_error": ("e_x, e_y (eq. 22), sin e_th, cos e_th: C1 reference minus robot", "m, m, -, -"),
@@ -120,7 +117,6 @@ class ObsLayout:
                        "m, m, m, m, -, -"),
             "c1_action": ("the scripted C1 action for this robot (option)", "m/s, rad/s"),
         }
-        lo, hi = self.bounds(1.0, 1.0)
         rows = []
         for name, sl in self.slices.items():
             meaning, unit = meanings[name]

@@ -24,30 +24,35 @@ def _pyplot(backend: str | None = None):
 
 
 class Renderer:
-    """Draws env ``b`` of a simulator; ``mode`` is ``"rgb_array"`` or ``"human"``."""
+    """Draws env ``b`` of a simulator; ``mode`` is ``"rgb_array"`` or ``"human"``. The camera is fixed
+    on each scenario's ``bounds``."""
 
-    def __init__(self, scenario, mode: str = "rgb_array", size_px: int = 480):
+    def __init__(self, mode: str = "rgb_array", size_px: int = 480):
         self.mode = mode
         plt = _pyplot(None if mode == "human" else "Agg")
         self.plt = plt
         dpi = 80
         self.fig = plt.figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
         self.ax = self.fig.add_axes([0.0, 0.0, 1.0, 1.0])
-        self.scenario = scenario
-        self.path_pts = scenario.path.points(400)
+        self._scenario = None  # the scenario whose path points and bounds are cached below
+
+    def _geometry(self, sc):
+        """Path points and camera bounds of ``sc``, computed once per scenario (random sources change it)."""
+        if sc is not self._scenario:
+            self._scenario, self._pts, self._bounds = sc, sc.path.points(400), sc.bounds
+        return self._pts, self._bounds
 
     def draw(self, sim, reference: np.ndarray, b: int = 0):
         from matplotlib.patches import Circle, Polygon
 
         ax, sc = self.ax, sim.scenarios[b]
+        pts, (x0, x1, y0, y1) = self._geometry(sc)
         ax.clear()
-        x0, x1, y0, y1 = sc.bounds
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])
-        pts = sc.path.points(400)
         ax.plot(pts[:, 0], pts[:, 1], color="0.75", lw=1.5)
         done = pts[: int(399 * min(sim.s[b] / sc.path.s_end, 1.0)) + 1]
         ax.plot(done[:, 0], done[:, 1], color="0.35", lw=2.0)

@@ -165,7 +165,6 @@ def random_field_sampler(level: str = "medium", split: str = "train", **override
     def sample(rng: np.random.Generator) -> Scenario:
         return random_field(level, int(rng.integers(lo, hi)), split, **overrides)
 
-    sample.level, sample.split = level, split
     return sample
 
 
