@@ -208,23 +208,49 @@ def test_observation_layout_is_one_definition():
     np.testing.assert_allclose(obs["robot_0"][sl["formation_error"]], [0, 0, 0, 1], atol=1e-6)
 
 
-def test_info_holds_the_documented_keys():
+def test_infos_are_flat_numbers_and_fixed_shape_arrays():
+    """Every stack (TorchRL, RLlib, Gymnasium's vector infos) can stack them: no None, no dict."""
+    from vs_formation_env.task import ROBOT_INFO_KEYS, TEAM_INFO_KEYS
+
     e = vfe.parallel_env("paper_set1")
     _, infos = e.reset(seed=0)
-    for key in (
-        "pose",
-        "desired_pose",
-        "reference_pose",
-        "gamma",
-        "formation_error",
-        "tracking_term",
-        "obstacle_clearance",
-        "robot_clearance",
-        "collided",
-        "team",
-    ):
-        assert key in infos["robot_0"]
-    assert set(infos["robot_0"]["team"]) >= {"f_obj", "V", "F", "s", "sdot"}
+    _, _, _, _, after = e.step({a: np.array([0.3, 0.1]) for a in e.agents})
+    shapes = {"pose": (3,), "desired_pose": (3,), "reference_pose": (3,), "formation_error": (3,)}
+    for info in (infos["robot_1"], after["robot_1"]):
+        assert tuple(info) == ROBOT_INFO_KEYS + TEAM_INFO_KEYS
+        for k, v in info.items():
+            if k in shapes:
+                assert isinstance(v, np.ndarray) and v.shape == shapes[k] and v.dtype == np.float64, k
+            else:
+                assert isinstance(v, (bool, float)), k
+    rec = e.core.sim.record
+    assert after["robot_0"]["team_f_obj"] == rec.f_obj[0] and after["robot_0"]["team_t"] == pytest.approx(0.01)
+    np.testing.assert_array_equal(after["robot_2"]["pose"], rec.pose[0, 2])
+    assert after["robot_2"]["pose"].base is not rec.pose  # a copy: stepping on never changes it
+    # nothing to be clear of: inf, not None
+    lone = vfe.Scenario(
+        name="lone",
+        path={"kind": "line", "start": [0, 0], "end": [3, 0]},
+        offsets=[(0, 0)],
+        obstacles=[],
+        path_law="time",
+    )
+    _, infos = vfe.parallel_env(lone).reset(seed=0)
+    assert infos["robot_0"]["obstacle_clearance"] == np.inf and infos["robot_0"]["robot_clearance"] == np.inf
+
+
+def test_gymnasium_info_stacks_the_robots():
+    import gymnasium
+
+    env = gymnasium.make("vs_formation_env/Formation-v0", scenario="paper_set3_n4")
+    _, info = env.reset(seed=1)
+    _, _, _, _, info = env.step(np.zeros(8, dtype=np.float32))
+    par = vfe.parallel_env("paper_set3_n4")
+    par.reset(seed=1)
+    _, _, _, _, pinfo = par.step({a: np.zeros(2) for a in par.agents})
+    assert info["pose"].shape == (4, 3) and info["collided"].shape == (4,)
+    for k, v in pinfo["robot_3"].items():
+        np.testing.assert_array_equal(info[k][3] if not k.startswith("team_") else info[k], v, err_msg=k)
 
 
 @pytest.mark.parametrize("name, kw", [("paper_set1", {}), ("paper_set3_n4", {"action_mode": "residual"})])

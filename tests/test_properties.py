@@ -80,17 +80,19 @@ def test_no_nan_or_inf_and_observations_stay_in_their_spaces(sc, mode, seed, act
     env = vfe.parallel_env(sc, action_mode=mode, terminate_on_collision=False, max_steps=40)
     obs, infos = env.reset(seed=seed)
     space = env.observation_space(env.possible_agents[0])
-    s_prev = infos[env.possible_agents[0]]["team"]["s"]
+    s_prev = infos[env.possible_agents[0]]["team_s"]
     for k in range(40):
         for a in env.possible_agents:
             assert space.contains(obs[a]) and all_finite(obs[a])
-            assert all_finite(infos[a])
+            # a clearance is inf when there is nothing to be clear of; everything else is finite
+            assert all_finite({k: v for k, v in infos[a].items() if not k.endswith("_clearance")})
+            assert not any(math.isnan(infos[a][k]) for k in ("obstacle_clearance", "robot_clearance"))
         if not env.agents:
             break
         v, w = actions[k % len(actions)]
         obs, rew, term, trunc, infos = env.step({a: np.array([v, w]) for a in env.agents})
         assert all(math.isfinite(r) for r in rew.values())
-        s = infos[env.possible_agents[0]]["team"]["s"]
+        s = infos[env.possible_agents[0]]["team_s"]
         assert s >= s_prev  # normalised laws: s' in [0, 1]
         s_prev = s
 

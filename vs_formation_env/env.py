@@ -21,15 +21,9 @@ from .record import (
     R_XD,
     R_XI_TH,
     R_XI_X,
-    T_AT_END,
-    T_F,
-    T_FOBJ,
-    T_S,
-    T_SDOT,
-    T_V,
 )
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, split_overrides
+from .task import EnvOptions, FormationCore, split_overrides, team_info
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
 STATE_POS_RANGE = 1000.0
@@ -76,11 +70,11 @@ class FormationParallelEnv(ParallelEnv):
     (``max_steps``).
 
     ## Info
-    Per robot: ``pose``, ``desired_pose``, ``reference_pose``, ``gamma``,
-    ``formation_error``, ``tracking_term``, ``obstacle_clearance``,
-    ``robot_clearance`` (``None`` when there is no obstacle / no other robot), ``collided``;
-    and ``team`` with ``f_obj``, ``V``, ``F``,
-    ``s``, ``sdot``, ``t``, ``at_end``.
+    Per robot, flat (numbers and fixed-shape arrays, see :data:`~vs_formation_env.task.ROBOT_INFO_KEYS`): ``pose``,
+    ``desired_pose``, ``reference_pose`` (each ``(3,)``), ``gamma``, ``formation_error`` (``(3,)``),
+    ``tracking_term``, ``obstacle_clearance``, ``robot_clearance`` (``inf`` when there is no
+    obstacle / no other robot), ``collided``; and the team's ``team_f_obj``, ``team_V``,
+    ``team_F``, ``team_s``, ``team_sdot``, ``team_t``, ``team_at_end``.
 
     ## Arguments
     ``parallel_env(scenario="paper_set1", render_mode=None, **overrides)``: any
@@ -174,20 +168,27 @@ class FormationParallelEnv(ParallelEnv):
     def step(self, actions: dict) -> tuple[dict, dict, dict, dict, dict]:
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        arr = self._check_actions(actions)
-        rec, rewards, term, trunc = self.core.act(arr[None])
-        rewards = rewards[0]
-        obs, infos = self._obs_dict(), self._infos(rec)
         agents = self.agents
-        r = {a: float(rewards[i]) for i, a in enumerate(agents)}
-        te = {a: bool(term[0]) for a in agents}
-        tr = {a: bool(trunc[0]) for a in agents}
-        if term[0] or trunc[0]:
+        rec, rewards, term, trunc = self.step_array(self._check_actions(actions))
+        obs, infos = self._obs_dict(), self._infos(rec)
+        r = dict(zip(agents, rewards.tolist(), strict=True))
+        te = dict.fromkeys(agents, term)
+        tr = dict.fromkeys(agents, trunc)
+        return obs, r, te, tr, infos
+
+    def step_array(self, actions: np.ndarray) -> tuple:
+        """Step under ``(N, 2)`` finite actions in the action space's units (agent order), without
+        the dicts: ``(record, rewards (N,), terminated, truncated)``. The array faces step here."""
+        if self._done:
+            raise RuntimeError("step() called after the episode ended; call reset() first")
+        rec, rewards, term, trunc = self.core.act(actions[None])
+        term, trunc = bool(term[0]), bool(trunc[0])
+        if term or trunc:
             self.agents = []
             self._done = True
         if self.render_mode == "human":
             self.render()
-        return obs, r, te, tr, infos
+        return rec, rewards[0], term, trunc
 
     def _check_actions(self, actions) -> np.ndarray:
         if not isinstance(actions, dict):
@@ -217,35 +218,28 @@ class FormationParallelEnv(ParallelEnv):
         return {a: obs[i] for i, a in enumerate(self.possible_agents)}
 
     def _infos(self, rec):
-        """Info dicts; arrays are read-only views of the step's record (never recycled while held)."""
-        ref = self.core.c1.reference[0].copy()
-        row = rec.team[0].tolist()
-        team = {
-            "f_obj": row[T_FOBJ],
-            "V": row[T_V],
-            "F": row[T_F],
-            "s": row[T_S],
-            "sdot": row[T_SDOT],
-            "t": float(rec.t[0]),
-            "at_end": row[T_AT_END] != 0.0,
-        }
+        """Info dicts (see :data:`~vs_formation_env.task.ROBOT_INFO_KEYS`): numbers and fixed-shape
+        float arrays only, so that any stack can stack them into tensors; fresh copies, never views
+        of the simulator's arrays."""
+        team = team_info(rec, 0)
         robot = rec.robot[0]
-        pose, desired, xi = rec.pose[0], robot[:, R_XD : R_THD + 1], robot[:, R_XI_X : R_XI_TH + 1]
+        pose = rec.pose[0].copy()
+        ref = self.core.c1.reference[0, :, :3].copy()
+        desired, xi = robot[:, R_XD : R_THD + 1].copy(), robot[:, R_XI_X : R_XI_TH + 1].copy()
         rows = robot[:, _INFO_COLUMNS].tolist()  # one conversion for every scalar of every robot
         hit = rec.collided[0].tolist()
-        inf = float("inf")
         return {
             a: {
                 "pose": pose[i],
                 "desired_pose": desired[i],
-                "reference_pose": ref[i, :3],
+                "reference_pose": ref[i],
                 "gamma": rows[i][0] + rows[i][1],
                 "formation_error": xi[i],
                 "tracking_term": rows[i][2],
-                "obstacle_clearance": rows[i][3] if rows[i][3] != inf else None,
-                "robot_clearance": rows[i][4] if rows[i][4] != inf else None,
+                "obstacle_clearance": rows[i][3],
+                "robot_clearance": rows[i][4],
                 "collided": hit[i],
-                "team": team,
+                **team,
             }
             for i, a in enumerate(self.possible_agents)
         }
@@ -270,6 +264,12 @@ class FormationParallelEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+    def __getstate__(self) -> dict:
+        """Pickle everything but the renderer (a matplotlib figure); a copy draws with its own."""
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
 
     @property
     def state_space(self) -> spaces.Box:

@@ -28,6 +28,12 @@ class FormationGymEnv(gymnasium.Env):
     ## Rewards
     The sum of the robots' rewards (the team reward).
 
+    ## Info
+    The ParallelEnv's entries (:data:`~vs_formation_env.task.ROBOT_INFO_KEYS`) stacked over the
+    robots, e.g. ``info["pose"]`` of shape ``(N, 3)`` and ``info["collided"]`` of shape ``(N,)``,
+    and the team's ``team_f_obj``, ``team_V``, ``team_F``, ``team_s``, ``team_sdot``, ``team_t``,
+    ``team_at_end`` as scalars.
+
     ## Episode end
     As the ParallelEnv: termination on collision, truncation after the settle
     time at the path's end or at the time limit (the env truncates itself, so
@@ -56,13 +62,17 @@ class FormationGymEnv(gymnasium.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
         self.max_episode_steps = self.par.core.clock.step_limit_for(self.par.scenario)
 
-    def _joint(self, obs: dict) -> np.ndarray:
-        return np.concatenate([obs[a] for a in self.par.possible_agents])
+    def _observation(self) -> np.ndarray:
+        return self.par.core.observations()[0].ravel()
+
+    def _info(self) -> dict:
+        core = self.par.core
+        return {k: v[0] for k, v in core.batch_info(core.sim.record).items()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        obs, infos = self.par.reset(seed=seed, options=options)
-        return self._joint(obs), {"agents": infos}
+        self.par.reset(seed=seed, options=options)
+        return self._observation(), self._info()
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.asarray(action, dtype=np.float64)
@@ -71,10 +81,8 @@ class FormationGymEnv(gymnasium.Env):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("action must be finite (found NaN or inf)")
-        a = self.par.core.from_normalised(a.reshape(1, n, 2))[0]
-        obs, rew, term, trunc, infos = self.par.step({ag: a[i] for i, ag in enumerate(self.par.possible_agents)})
-        agent0 = self.par.possible_agents[0]
-        return self._joint(obs), float(sum(rew.values())), term[agent0], trunc[agent0], {"agents": infos}
+        _, rewards, term, trunc = self.par.step_array(self.par.core.from_normalised(a.reshape(1, n, 2))[0])
+        return self._observation(), float(rewards.sum()), term, trunc, self._info()
 
     def render(self):
         return self.par.render()

@@ -199,17 +199,27 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> 
     )
 
 
-def random_field_sampler(level: str = "medium", split: str = "train", **overrides) -> Callable:
-    """A ``rng -> Scenario`` callable for :class:`FormationSim`: each reset draws a seed
-    of the split from the env's generator."""
-    check_choice("level", level, tuple(LEVELS))
-    lo, hi = SPLITS[check_choice("split", split, tuple(SPLITS))]
-    random_field(level, lo, split, **overrides)  # validate the overrides once, up front
+class RandomFieldSampler:
+    """A ``rng -> Scenario`` callable for :class:`FormationSim`: each reset draws a seed of the
+    split from the env's generator and builds that random field. A plain class, so envs over a
+    random suite pickle (for subprocess vector envs and Ray workers)."""
 
-    def sample(rng: np.random.Generator) -> Scenario:
-        return random_field(level, int(rng.integers(lo, hi)), split, **overrides)
+    def __init__(self, level: str = "medium", split: str = "train", **overrides):
+        check_choice("level", level, tuple(LEVELS))
+        self.lo, self.hi = SPLITS[check_choice("split", split, tuple(SPLITS))]
+        self.level, self.split, self.overrides = level, split, dict(overrides)
+        random_field(level, self.lo, split, **overrides)  # validate the overrides once, up front
 
-    return sample
+    def __call__(self, rng: np.random.Generator) -> Scenario:
+        return random_field(self.level, int(rng.integers(self.lo, self.hi)), self.split, **self.overrides)
+
+    def __repr__(self) -> str:
+        return f"RandomFieldSampler({self.level!r}, {self.split!r}, **{self.overrides!r})"
+
+
+def random_field_sampler(level: str = "medium", split: str = "train", **overrides) -> RandomFieldSampler:
+    """The sampler of ``random_<level>_<split>``: see :class:`RandomFieldSampler`."""
+    return RandomFieldSampler(level, split, **overrides)
 
 
 # ---- lookup -------------------------------------------------------------------------------

@@ -20,11 +20,61 @@ from ._jit import jit
 from .config import FIELD_NAMES, check_choice, check_int, check_number, reject_unknown
 from .controllers import C1Gains, C1Policy
 from .observation import ObsLayout, build_observations
-from .record import P_DT, P_INFLATE, R_E, R_GAMMA_OBS, R_GAMMA_ROB, T_AT_END, T_SDOT, StepRecord
+from .record import (
+    P_DT,
+    P_INFLATE,
+    R_CLEAR_OBS,
+    R_CLEAR_ROB,
+    R_E,
+    R_GAMMA_OBS,
+    R_GAMMA_ROB,
+    R_THD,
+    R_XD,
+    R_XI_TH,
+    R_XI_X,
+    T_AT_END,
+    T_F,
+    T_FOBJ,
+    T_S,
+    T_SDOT,
+    T_V,
+    StepRecord,
+)
 from .sim import FormationSim
 
 #: ``absolute``: the action is (v, w); ``residual``: a correction added to C1's action.
 ACTION_MODES = ("absolute", "residual")
+
+#: Each robot's info entries, a number or a fixed-shape float array each (no ``None``, no nested
+#: dict), so that every RL stack can stack them into tensors: ``pose``, ``desired_pose``
+#: (x_di, y_di, theta_di of eq. 17), ``reference_pose`` (C1's replanned reference, eq. 26),
+#: ``formation_error`` (xi of eq. 19), each ``(3,)``; ``gamma`` (Gamma_i, eq. 7),
+#: ``tracking_term`` (e_i of F_obj, eq. 39), the clearances to the nearest obstacle disc and
+#: robot (``inf`` when there is nothing to be clear of), ``collided``.
+ROBOT_INFO_KEYS = (
+    "pose",
+    "desired_pose",
+    "reference_pose",
+    "gamma",
+    "formation_error",
+    "tracking_term",
+    "obstacle_clearance",
+    "robot_clearance",
+    "collided",
+)
+#: The team's info entries (the same for every robot): F_obj, V and F of eq. 39 (unclipped), the
+#: path parameter s, its rate s', the time t, and whether s has reached the path's end.
+TEAM_INFO_KEYS = ("team_f_obj", "team_V", "team_F", "team_s", "team_sdot", "team_t", "team_at_end")
+_TEAM_COLUMNS = (T_FOBJ, T_V, T_F, T_S, T_SDOT)
+
+
+def team_info(rec: StepRecord, b: int) -> dict:
+    """The :data:`TEAM_INFO_KEYS` of env ``b`` of a step record, as Python numbers."""
+    row = rec.team[b].tolist()
+    out = {k: row[c] for k, c in zip(TEAM_INFO_KEYS, _TEAM_COLUMNS, strict=False)}
+    out["team_t"] = float(rec.t[b])
+    out["team_at_end"] = row[T_AT_END] != 0.0
+    return out
 
 
 @dataclass(frozen=True)
@@ -208,24 +258,31 @@ class FormationCore:
         self.base = self.c1.act(self.sim)
         return rec
 
-    def act(self, action: np.ndarray, metrics=None) -> tuple[StepRecord, np.ndarray, np.ndarray, np.ndarray]:
+    def act(
+        self, action: np.ndarray, metrics=None, active: np.ndarray | None = None
+    ) -> tuple[StepRecord, np.ndarray, np.ndarray, np.ndarray]:
         """Hold the ``(B, N, 2)`` env ``action`` for ``decision_period`` control steps.
 
         :param metrics: an :class:`~vs_formation_env.metrics.EpisodeMetrics` to fold every control
             step into (only the envs still running).
+        :param active: ``(B,)`` mask of the envs to step (default: all); the others are left as
+            they are, with zero reward and neither terminated nor truncated.
         :returns: ``(record, rewards (B, N) summed over the steps, terminated (B,), truncated (B,))``.
             An env whose episode ends inside the period is not stepped again (``FormationSim.step``'s
             mask), so its record is its terminal state.
         """
-        running = np.ones(self.sim.n_envs, dtype=np.bool_)
+        running = np.ones(self.sim.n_envs, dtype=np.bool_) if active is None else np.array(active, dtype=np.bool_)
         terminated = np.zeros(self.sim.n_envs, dtype=np.bool_)
         truncated = np.zeros(self.sim.n_envs, dtype=np.bool_)
         total = None
+        if not running.any():  # nothing to step
+            zeros = np.zeros(self.sim.n_envs, dtype=np.bool_)
+            return self.sim.record, np.zeros((self.sim.n_envs, self.sim.n_robots)), zeros, zeros.copy()
         for _ in range(self.options.decision_period):
             rec = self.step(self.to_physical(action), active=None if running.all() else running)
             rewards = self.rewards(rec)
             if total is None:
-                total = rewards
+                total = np.where(running[:, None], rewards, 0.0) if active is not None else rewards
             else:
                 total[running] += rewards[running]
             if metrics is not None:
@@ -241,6 +298,27 @@ class FormationCore:
     def observations(self) -> np.ndarray:
         """``(B, N, layout.size)`` float32 observations of the current state."""
         return build_observations(self.sim, self.sim.record, self.c1.reference, self.base, self.layout)
+
+    def batch_info(self, rec: StepRecord) -> dict[str, np.ndarray]:
+        """Every env's info entries (:data:`ROBOT_INFO_KEYS` shaped ``(B, N, ...)``,
+        :data:`TEAM_INFO_KEYS` shaped ``(B,)``), fresh arrays, for the batched faces."""
+        robot, team = rec.robot, rec.team
+        out = {
+            "pose": rec.pose.copy(),
+            "desired_pose": robot[..., R_XD : R_THD + 1].copy(),
+            "reference_pose": self.c1.reference[..., :3].copy(),
+            "gamma": robot[..., R_GAMMA_OBS] + robot[..., R_GAMMA_ROB],
+            "formation_error": robot[..., R_XI_X : R_XI_TH + 1].copy(),
+            "tracking_term": robot[..., R_E].copy(),
+            "obstacle_clearance": robot[..., R_CLEAR_OBS].copy(),
+            "robot_clearance": robot[..., R_CLEAR_ROB].copy(),
+            "collided": rec.collided.copy(),
+        }
+        for k, c in zip(TEAM_INFO_KEYS, _TEAM_COLUMNS, strict=False):
+            out[k] = team[:, c].copy()
+        out["team_t"] = rec.t.astype(np.float64)
+        out["team_at_end"] = team[:, T_AT_END] != 0.0
+        return out
 
     def rewards(self, rec: StepRecord) -> np.ndarray:
         """``(B, N)`` rewards of the step that produced ``rec`` (see the class docstring)."""

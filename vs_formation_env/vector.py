@@ -28,6 +28,7 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised only without the train extra
     raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install "vs-formation-env[train]"') from exc
 
+from .config import check_choice, check_int
 from .metrics import EpisodeMetrics
 from .scenarios import get_scenario_source
 from .task import EnvOptions, FormationCore, split_overrides
@@ -39,10 +40,22 @@ class FormationVecEnv(VecEnv):
     :param scenario: as for ``parallel_env`` (a name, a TOML file, ``random_<level>_<split>``, ...).
     :param n_envs: B, the number of simulated formations.
     :param centralised: one slot per env with joint observation/action instead of one per robot.
+    :param render_mode: ``"rgb_array"``: ``render()`` / ``get_images()`` draw the formations
+        ``render_envs`` (default: the first), as SB3's ``VecVideoRecorder`` needs.
     :param overrides: scenario fields and :class:`EnvOptions` fields, e.g. ``action_mode="residual"``.
     """
 
-    def __init__(self, scenario="random_medium_train", n_envs: int = 16, centralised: bool = False, **overrides):
+    def __init__(
+        self,
+        scenario="random_medium_train",
+        n_envs: int = 16,
+        centralised: bool = False,
+        render_mode: str | None = None,
+        render_envs: tuple[int, ...] = (0,),
+        **overrides,
+    ):
+        if render_mode is not None:
+            check_choice("render_mode", render_mode, ("rgb_array",))
         scenario_kw, option_kw = split_overrides(overrides)
         self.options = EnvOptions(**option_kw)
         self.core = FormationCore(get_scenario_source(scenario, **scenario_kw), n_envs, self.options)
@@ -54,8 +67,10 @@ class FormationVecEnv(VecEnv):
         obs_space = spaces.Box(np.tile(lo, per), np.tile(hi, per), dtype=np.float32)
         act_space = spaces.Box(-1.0, 1.0, (2 * per,), dtype=np.float32)
         slots = self.n_formations * (1 if centralised else self.n_robots)
-        self.render_mode = None
+        self.render_mode = render_mode  # read by VecEnv.__init__ through get_attr
         super().__init__(slots, obs_space, act_space)
+        self.render_envs = tuple(check_int("render_envs", b, low=0, high=self.n_formations - 1) for b in render_envs)
+        self._renderer = None
         self.metrics = EpisodeMetrics(self.n_formations, self.n_robots)
         self._actions: np.ndarray | None = None
         self._started = False
@@ -117,7 +132,25 @@ class FormationVecEnv(VecEnv):
         return obs, self._to_slots(rewards), dones, infos  # float64: returns equal the env's exactly
 
     def close(self) -> None:
-        pass
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def get_images(self) -> list[np.ndarray]:
+        """Frames of the formations ``render_envs`` (``render_mode="rgb_array"``); SB3's ``render``
+        tiles them."""
+        if self.render_mode is None:
+            return []
+        from .render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode)
+        return [self._renderer.draw(self.core.sim, self.core.c1.reference, b) for b in self.render_envs]
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
 
     def baseline_actions(self) -> np.ndarray:
         """C1's actions for the current state, in the normalised action space of the slots."""
