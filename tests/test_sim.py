@@ -170,9 +170,12 @@ def test_reset_rejects_bad_arguments_and_changes_nothing():
 
 
 def test_records_are_recycled_only_when_nobody_holds_them():
-    sim = FormationSim(get_scenario("paper_set1"), n_envs=2)
+    from vs_formation_env.sim import RECYCLE_MIN_BATCH
+
+    B = RECYCLE_MIN_BATCH  # smaller batches always get fresh arrays
+    sim = FormationSim(get_scenario("paper_set1"), n_envs=B)
     sim.reset()
-    a = np.zeros((2, 3, 2))
+    a = np.zeros((B, 3, 2))
     ids = []
     for _ in range(6):
         sim.step(a)

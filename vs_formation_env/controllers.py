@@ -306,6 +306,7 @@ class _BatchedPolicy:
 
     def __init__(self):
         self._stamp = np.zeros((0, 2), dtype=np.int64)
+        self._ids = np.zeros(0, dtype=np.int64)  # scratch: the envs whose action is stale
         self._action = np.zeros((0, 0, 2))
 
     def reset(self, sim: FormationSim, env_ids=None) -> None:
@@ -313,6 +314,7 @@ class _BatchedPolicy:
         shape = (sim.n_envs, sim.n_robots)
         if env_ids is None or self._action.shape[:2] != shape:
             self._stamp = np.full((sim.n_envs, 2), -1, dtype=np.int64)
+            self._ids = np.empty(sim.n_envs, dtype=np.int64)
             self._action = np.zeros(shape + (2,))
             self._allocate(shape)
         else:
@@ -326,9 +328,10 @@ class _BatchedPolicy:
             raise RuntimeError("reset the simulator before asking for actions")
         if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
             raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
-        stale = (sim.epochs != self._stamp[:, 0]) | (sim.steps != self._stamp[:, 1])
-        ids = np.flatnonzero(stale)
-        if ids.size:
+        ids = self._ids
+        count = _stale(sim.epochs, sim.steps, self._stamp, ids)
+        if count:
+            ids = ids[:count]
             self._compute(sim, ids)
             self._stamp[ids, 0] = sim.epochs[ids]
             self._stamp[ids, 1] = sim.steps[ids]
@@ -342,6 +345,17 @@ class _BatchedPolicy:
 
     def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+@jit
+def _stale(epochs, steps, stamp, out) -> int:
+    """Write the envs whose ``(epoch, step)`` differs from their stamp into ``out``; their count."""
+    count = 0
+    for b in range(epochs.shape[0]):
+        if epochs[b] != stamp[b, 0] or steps[b] != stamp[b, 1]:
+            out[count] = b
+            count += 1
+    return count
 
 
 class C1Policy(_BatchedPolicy):

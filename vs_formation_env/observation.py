@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -87,9 +88,9 @@ class ObsLayout:
     include_c1_action: bool = False
     gamma_cap: float = 10.0
 
-    @property
-    def slices(self) -> dict:
-        """Name -> slice into the vector, in order."""
+    @functools.cached_property
+    def slices(self) -> Mapping[str, slice]:
+        """Name -> slice into the vector, in order (computed once per layout: do not modify it)."""
         sizes = list(_FIXED_PARTS) + [
             ("obstacles", NEIGHBOUR_SIZE * self.k_obstacles),
             ("robots", NEIGHBOUR_SIZE * self.k_robots),
@@ -102,7 +103,7 @@ class ObsLayout:
             at += n
         return out
 
-    @property
+    @functools.cached_property
     def size(self) -> int:
         """Entries per robot."""
         return list(self.slices.values())[-1].stop

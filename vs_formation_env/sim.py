@@ -305,6 +305,11 @@ def scenario_params(sc: Scenario) -> np.ndarray:
     return p
 
 
+#: From this batch size on, a step writes into the arrays of the record before last when nobody
+#: holds them (below it, fresh arrays cost less than the check).
+RECYCLE_MIN_BATCH = 64
+
+
 def _holders(rec: StepRecord) -> tuple:
     """Reference counts of a record and of its arrays (compared with a calibrated probe's)."""
     return (sys.getrefcount(rec),) + tuple(sys.getrefcount(a) for a in rec.arrays())
@@ -489,7 +494,7 @@ class FormationSim:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.n_envs, self.n_robots, 2):
             raise ValueError(f"actions must have shape (B, N, 2) = {(self.n_envs, self.n_robots, 2)}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a.sum()) and not np.isfinite(a).all():  # the sum is the cheap test
             raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         mask = self._everyone
         if active is not None:
@@ -504,7 +509,7 @@ class FormationSim:
         pick(_step_kernel, self.n_envs)(
             mask, a, self.pose, self.s, self.t, self.steps, *self._tables(), self.record.team, self.last_action, *out
         )
-        if not mask.all():
+        if mask is not self._everyone and not mask.all():
             still = ~mask
             for new, old in zip(out, previous.arrays(), strict=True):
                 new[still] = old[still]
@@ -524,6 +529,8 @@ class FormationSim:
         to it (or to any of its arrays) is left outside the simulator.
         """
         spare, self._spare = self._spare, self.record
+        if self.n_envs < RECYCLE_MIN_BATCH:  # small arrays: allocating is cheaper than checking
+            return self._fresh_buffers()
         if spare is not None and _holders(spare) == self._unheld:
             arrays = spare.arrays()
             for arr in arrays:

@@ -271,6 +271,12 @@ class FormationCore:
             An env whose episode ends inside the period is not stepped again (``FormationSim.step``'s
             mask), so its record is its terminal state.
         """
+        if active is None and self.options.decision_period == 1:  # the common case, without the masks
+            rec = self.step(self.to_physical(action))
+            if metrics is not None:
+                metrics.update(rec, self.sim.dt)
+            terminated, truncated = self.clock.update(rec)
+            return rec, self.rewards(rec), terminated, truncated
         running = np.ones(self.sim.n_envs, dtype=np.bool_) if active is None else np.array(active, dtype=np.bool_)
         terminated = np.zeros(self.sim.n_envs, dtype=np.bool_)
         truncated = np.zeros(self.sim.n_envs, dtype=np.bool_)
