@@ -6,6 +6,8 @@ after ``import vs_formation_env``.
 
 from __future__ import annotations
 
+import math
+
 import gymnasium
 import numpy as np
 from gymnasium import spaces
@@ -67,7 +69,7 @@ class FormationGymEnv(gymnasium.Env):
 
     def _info(self) -> dict:
         core = self.par.core
-        return {k: v[0] for k, v in core.batch_info(core.sim.record).items()}
+        return core.batch_info(core.sim.record, 0)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -79,7 +81,7 @@ class FormationGymEnv(gymnasium.Env):
         n = len(self.par.possible_agents)
         if a.shape != (2 * n,):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a.sum()) and not np.isfinite(a).all():  # the sum is the cheap test
             raise ValueError("action must be finite (found NaN or inf)")
         _, rewards, term, trunc = self.par.step_array(self.par.core.from_normalised(a.reshape(1, n, 2))[0])
         return self._observation(), float(rewards.sum()), term, trunc, self._info()

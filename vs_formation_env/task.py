@@ -305,21 +305,27 @@ class FormationCore:
         """``(B, N, layout.size)`` float32 observations of the current state."""
         return build_observations(self.sim, self.sim.record, self.c1.reference, self.base, self.layout)
 
-    def batch_info(self, rec: StepRecord) -> dict[str, np.ndarray]:
+    def batch_info(self, rec: StepRecord, b: int | None = None) -> dict[str, Any]:
         """Every env's info entries (:data:`ROBOT_INFO_KEYS` shaped ``(B, N, ...)``,
-        :data:`TEAM_INFO_KEYS` shaped ``(B,)``), fresh arrays, for the batched faces."""
-        robot, team = rec.robot, rec.team
+        :data:`TEAM_INFO_KEYS` shaped ``(B,)``), fresh arrays, for the batched faces; with ``b``,
+        env ``b``'s alone (robot entries ``(N, ...)``, team entries as Python numbers)."""
+        at = slice(None) if b is None else b
+        robot, ref = rec.robot[at], self.c1.reference[at]
         out = {
-            "pose": rec.pose.copy(),
+            "pose": rec.pose[at].copy(),
             "desired_pose": robot[..., R_XD : R_THD + 1].copy(),
-            "reference_pose": self.c1.reference[..., :3].copy(),
+            "reference_pose": ref[..., :3].copy(),
             "gamma": robot[..., R_GAMMA_OBS] + robot[..., R_GAMMA_ROB],
             "formation_error": robot[..., R_XI_X : R_XI_TH + 1].copy(),
             "tracking_term": robot[..., R_E].copy(),
             "obstacle_clearance": robot[..., R_CLEAR_OBS].copy(),
             "robot_clearance": robot[..., R_CLEAR_ROB].copy(),
-            "collided": rec.collided.copy(),
+            "collided": rec.collided[at].copy(),
         }
+        if b is not None:
+            out.update(team_info(rec, b))
+            return out
+        team = rec.team
         for k, c in zip(TEAM_INFO_KEYS, _TEAM_COLUMNS, strict=False):
             out[k] = team[:, c].copy()
         out["team_t"] = rec.t.astype(np.float64)
