@@ -46,10 +46,10 @@ from dataclasses import dataclass
 import numpy as np
 
 import vs_formation_env as vfe
-from vs_formation_env.config import PATH_LAWS
+from vs_formation_env.config import PATH_LAWS, law_choice
 from vs_formation_env.io import FolderBusy, folder_lock, replaced_folder, write_json, write_text
 from vs_formation_env.metrics import METRIC_NAMES
-from vs_formation_env.policies import POLICIES, policy_factory
+from vs_formation_env.policies import POLICIES, build_policy, policy_factory
 from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS, parse_random_name
 
 from .stats import paired_comparison
@@ -141,6 +141,14 @@ def make_policy(spec: str):
         raise UsageError(str(exc)) from None
 
 
+def check_policy(spec: str) -> None:
+    """Build the policy once, so that a spec that does not make a policy fails before anything runs."""
+    try:
+        build_policy(spec)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
 # ---- scenarios, seeds, settings ---------------------------------------------------------------
 def parse_seeds(text: str | None, flag: str = "--seeds") -> list[int] | None:
     """``"3"``, ``"0,2,5"`` or ``"1000000-1000019"`` (the one seed syntax of every CLI)."""
@@ -216,8 +224,8 @@ def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overr
     kw = dict(overrides)
     if law is not None:
         kw["path_law"] = law
-    suite = parse_random_name(spec)
     try:
+        suite = parse_random_name(spec)
         if suite is not None and suite.seed is None:
             default = {"test": TEST_SEEDS, "val": VALIDATION_SEEDS}.get(suite.split, range(100))
             chosen = seeds if seeds is not None else list(default)
@@ -468,7 +476,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--policy", action="append", help=f"repeatable: {', '.join(POLICIES)} or module:callable (default: c1, c2)"
     )
-    ap.add_argument("--law", choices=PATH_LAWS, help="override every scenario's path law")
+    ap.add_argument("--law", type=law_choice, choices=PATH_LAWS, help="override every scenario's path law")
     ap.add_argument("--seeds", help="e.g. 0, 0,1,2 or 1000000-1000099 (default: see above)")
     ap.add_argument(
         "--dt", help="comma-separated control periods to sweep, s, e.g. 0.005,0.01 (default: each scenario's)"
@@ -505,7 +513,7 @@ def plan(args) -> list[Job]:
     if len(set(policies)) != len(policies):
         raise UsageError(f"--policy names a policy twice: {policies}")
     for pol in policies:
-        make_policy(pol)  # validate every policy before anything runs
+        check_policy(pol)  # validate every policy before anything runs
     if args.baseline is not None and args.baseline not in policies:
         raise UsageError(f"--baseline {args.baseline!r} is not among the policies {policies}")
     specs = args.scenario or ["paper_set1"]

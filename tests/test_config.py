@@ -81,3 +81,16 @@ def test_obstacle_from_value_forms():
     assert Obstacle.from_value({"x": 1, "y": 2, "r": 0.2, "R": 0.3}) == Obstacle(1, 2, 0.2, 0.3)
     with pytest.raises(ValueError, match="missing key"):
         Obstacle.from_value({"x": 1, "y": 2, "r": 0.2})
+
+
+def test_law_names_on_the_command_line_ignore_case():
+    from vs_formation_env.config import law_choice
+
+    assert [law_choice(x) for x in ("p2", "P1", "TIME", "fast")] == ["P2", "P1", "time", "fast"]
+
+
+def test_the_paper_report_rows_are_scenario_names():
+    sc = get_scenario("paper_set2_k10")
+    assert sc.name == "paper_set2_k10" and sc.k == 10.0 and sc.path_law == "P2"
+    base = get_scenario("paper_set2")
+    assert base.k == 1.0 and (sc.obstacles, sc.offsets) == (base.obstacles, base.offsets)

@@ -41,7 +41,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     pts = points(args.run)
     if not pts:
-        print(f"error: no evaluations under {args.run}/eval", file=sys.stderr)
+        print(
+            f"error: no evaluations under {args.run}/eval: the run made none (train with --eval-freq N, "
+            "in agent-steps, to evaluate on the validation seeds every N steps)",
+            file=sys.stderr,
+        )
         return 2
     import matplotlib
 

@@ -11,7 +11,7 @@ import sys
 import time
 
 from . import FormationSim, get_scenario, rollout
-from .config import PATH_LAWS
+from .config import PATH_LAWS, law_choice
 from .policies import POLICIES
 
 
@@ -19,7 +19,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m vs_formation_env", description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper_set1", help="scenario name or .toml file (default paper_set1)")
     ap.add_argument("--policy", default="c1", choices=tuple(POLICIES), help="scripted policy (default c1)")
-    ap.add_argument("--law", choices=PATH_LAWS, help="override the scenario's path-parameter law")
+    ap.add_argument("--law", type=law_choice, choices=PATH_LAWS, help="override the scenario's path-parameter law")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:

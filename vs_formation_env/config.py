@@ -23,6 +23,17 @@ from .paths import Path, make_path
 
 #: Names of the path-parameter laws (eqs. 14-20), from the kernels' one table.
 PATH_LAWS = tuple(LAW_CODES)
+
+
+def law_choice(text: str) -> str:
+    """``text`` as the one of :data:`PATH_LAWS` it names ignoring case (``p2`` -> ``P2``), else
+    ``text`` unchanged, for argparse's ``type=`` before its ``choices=`` check."""
+    for law in PATH_LAWS:
+        if text.lower() == law.lower():
+            return law
+    return text
+
+
 LAW_FORMS = ("normalised", "literal")
 COLLISION_MODELS = ("paper", "body")
 

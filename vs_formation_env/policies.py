@@ -40,6 +40,8 @@ def policy_factory(spec: str) -> Callable[[], Any]:
     if ":" not in spec:
         raise ValueError(f"unknown policy {spec!r}; use one of {', '.join(POLICIES)} or module:callable")
     module, _, attr = spec.partition(":")
+    if not module or not attr:
+        raise ValueError(f"policy {spec!r} must be a registered name ({', '.join(POLICIES)}) or 'module:callable'")
     try:
         factory = getattr(importlib.import_module(module), attr)
     except (ImportError, AttributeError, ValueError) as exc:
@@ -47,6 +49,26 @@ def policy_factory(spec: str) -> Callable[[], Any]:
     if not callable(factory):
         raise ValueError(f"policy {spec!r} is not callable")
     return factory
+
+
+def build_policy(spec: str, **kwargs) -> Any:
+    """Build the policy of ``spec`` (see :func:`policy_factory`) and check that it is one: an object
+    with ``reset(sim, env_ids=None)`` and ``act(sim) -> (B, N, 2)`` actions.
+
+    :raises ValueError: naming the spec, when the factory fails or builds something else.
+    """
+    factory = policy_factory(spec)
+    try:
+        policy = factory(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"policy {spec!r} could not be built: {exc}") from None
+    missing = [m for m in ("reset", "act") if not callable(getattr(policy, m, None))]
+    if missing:
+        raise ValueError(
+            f"policy {spec!r} built {type(policy).__name__!r}, which has no {' or '.join(missing)}(); a policy "
+            "needs reset(sim, env_ids=None) and act(sim) -> (B, N, 2) actions (see vs_formation_env.policies)"
+        )
+    return policy
 
 
 class ScriptedPolicy:

@@ -228,6 +228,8 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper_set2": paper_set2,
     "paper_set2_p1": lambda **kw: paper_set2("P1", **kw),
     "paper_set2_p2": lambda **kw: paper_set2("P2", **kw),
+    # set 2 under P2 with the path-law gain k = 10 (default 1): the row of the paper-claims report
+    "paper_set2_k10": lambda **kw: paper_set2(**{"name": "paper_set2_k10", "k": 10.0, **kw}),
     "paper_set3": paper_set3,
     "paper_set3_n2": lambda **kw: paper_set3(2, **kw),
     "paper_set3_n3": lambda **kw: paper_set3(3, **kw),
@@ -265,15 +267,33 @@ class RandomName(NamedTuple):
 
 def parse_random_name(name) -> RandomName | None:
     """The parts of a random-field name, or None when ``name`` is not of that form (the one parser of
-    such names). Level and split are not checked here: the builders reject a bad one by name."""
+    such names).
+
+    :raises ValueError: for a ``random_...`` name whose level or split is unknown, with the closest
+        known name."""
     if not isinstance(name, str):
         return None
     parts = name.split("_")
     if len(parts) not in (3, 4) or parts[0] != "random":
         return None
+    if parts[1] not in LEVELS or parts[2] not in SPLITS:
+        raise _bad_random_name(name, parts)
     if len(parts) == 3:
         return RandomName(parts[1], parts[2], None)
     return RandomName(parts[1], parts[2], int(parts[3])) if parts[3].isdigit() else None
+
+
+def _bad_random_name(name: str, parts: list[str]) -> ValueError:
+    """The error for ``random_<level>_<split>[_<seed>]`` with an unknown level or split, with the
+    name spelt right when each bad part is close to a known one."""
+    problems, fixed = [], list(parts)
+    for q, (what, known) in ((1, ("level", LEVELS)), (2, ("split", SPLITS))):
+        if parts[q] not in known:
+            problems.append(f"{what} must be one of {', '.join(known)}; got {parts[q]!r}")
+            close = difflib.get_close_matches(parts[q], list(known), n=1)
+            fixed[q] = close[0] if close else None
+    hint = f" (did you mean {'_'.join(fixed)!r}?)" if None not in fixed else ""
+    return ValueError(f"unknown scenario {name!r}: {'; '.join(problems)}{hint}")
 
 
 def _named() -> list[str]:
