@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import io
 import math
 import os
@@ -269,7 +270,11 @@ def run_job(job: Job, record: bool):
         )
         for seed, m in zip(job.seeds, metrics, strict=True)
     ]
-    return runs, (traj.arrays() if traj is not None else None), sim
+    arrays = None
+    if traj is not None:
+        arrays = traj.arrays()
+        arrays["envs"] = np.asarray(envs, dtype=np.int64)  # the env (seed) of each recorded column
+    return runs, arrays, sim
 
 
 def run_key(r: dict) -> tuple:
@@ -490,7 +495,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="the paper's claims over a sweep (default dt 0.005,0.01,0.02 and 10 start offsets of 1e-9), "
         "written to paper_report.md",
     )
-    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    ap.add_argument(
+        "--figures",
+        choices=("first", "all", "none"),
+        default="first",
+        help="PNG figures of each job's first seed, of every seed, or none (default: first)",
+    )
+    ap.add_argument("--no-figures", action="store_true", help="the same as --figures none")
+    ap.add_argument("--hide-bodies", action="store_true", help="do not draw the robots' bodies in the figures")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     return ap
 
@@ -545,9 +557,13 @@ def check_out(path: str) -> None:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.no_figures:
+        args.figures = "none"
     try:
         jobs = plan(args)
-        if not args.no_figures:
+        if args.figures == "all":  # record every seed's trajectory (memory grows with the seeds)
+            jobs = [dataclasses.replace(j, record=tuple(range(len(j.seeds)))) for j in jobs]
+        if args.figures != "none":
             _check_matplotlib()
         check_out(args.out)
     except UsageError as exc:
@@ -570,8 +586,9 @@ def main(argv=None) -> int:
                 jobs,
                 args.out,
                 config,
-                figures=not args.no_figures,
+                figures=args.figures != "none",
                 quiet=args.quiet,
+                bodies=not args.hide_bodies,
                 paper=args.paper,
                 baseline=args.baseline,
             )
@@ -598,6 +615,7 @@ def run_and_write(
     quiet: bool = False,
     paper: bool = False,
     baseline: str | None = None,
+    bodies: bool = True,
 ) -> list[dict]:
     """Run every job and write results.json, results.csv, summary.md (and figures, the paper report)."""
     bar = None if quiet else _progress(len(jobs))
@@ -627,7 +645,7 @@ def run_and_write(
         if figures:
             from . import figures as figs
 
-            figs.write_all({k: v for k, v in trajectories.items() if _figure_job(k, paper, jobs)}, tmp)
+            figs.write_all({k: v for k, v in trajectories.items() if _figure_job(k, paper, jobs)}, tmp, bodies)
         if paper:
             write_text(os.path.join(tmp, "paper_report.md"), paper_report(judged, comps))
             if figures:

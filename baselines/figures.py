@@ -1,7 +1,10 @@
-"""The evaluation figures (PNG, 800 x 600 px), drawn from recorded trajectories of each run's first seed.
+"""The evaluation figures (PNG), drawn from recorded trajectories of each job's first seed (every seed
+with ``--figures all``).
 
-* ``traj_<scenario>_<policy>_<law>.png``: robot paths, the centre path, obstacles with detection
-  rings, the formation polygon every ``POLYGON_EVERY`` seconds (like the paper's Figs. 7-8, 12-13, 15-17);
+* ``traj_<scenario>_<policy>_<law>.png``: robot paths, the centre path, obstacles with both radii,
+  the formation polygon and the robots' bodies every ``POLYGON_EVERY`` seconds (like the paper's
+  Figs. 7-8, 12-13, 15-17), start, end and place-holder poses with headings, collisions and trapped
+  robots marked with their times;
 * ``errors_<...>.png``: each robot's position and heading error to its place-holder over time (Figs. 9-10);
 * ``fobj_<scenario>.png``: F_obj over time for every compared policy and law (Figs. 11, 14).
 """
@@ -15,6 +18,7 @@ import numpy as np
 from vs_formation_env.io import atomic_path
 
 POLYGON_EVERY = 4.0  # s
+LABEL_BOX = dict(boxstyle="round,pad=0.15", fc="white", ec="0.6", lw=0.5, alpha=0.85)  # event times
 SIZE = (8.0, 6.0)
 DPI = 100
 
@@ -41,38 +45,118 @@ def _slug(*parts) -> str:
     return "_".join(str(p) for p in parts).replace("/", "-").replace(" ", "")
 
 
-def trajectory_figure(traj: dict, sim, title: str, path: str) -> None:
-    plt = _plt()
-    from matplotlib.patches import Circle, Polygon
+def _events(flags: np.ndarray) -> list[tuple[int, int]]:
+    """``(step, robot)`` where a ``(T, N)`` flag turns on (a collision, a robot getting trapped)."""
+    on = flags & ~np.vstack([np.zeros((1, flags.shape[1]), dtype=bool), flags[:-1]])
+    return [(int(k), int(i)) for k, i in zip(*np.nonzero(on), strict=True)]
 
-    sc = sim.scenarios[0]
-    fig, ax = plt.subplots(figsize=SIZE)
+
+def trajectory_figure(traj: dict, sim, title: str, path: str, column: int = 0, bodies: bool = True) -> None:
+    """Robot paths of recorded env ``column`` (``traj["envs"][column]`` of ``sim``).
+
+    Drawn: the centre path; each obstacle's singular disc r (filled) and detection ring R (dotted);
+    each robot's path with its start (dot and heading), its end (arrow) and its place-holder at the
+    end (square and heading); the formation polygon and, with ``bodies``, each robot's body disc every
+    ``POLYGON_EVERY`` s; a cross where a robot collides and a diamond where it gets trapped, with the time.
+    """
+    plt = _plt()
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle, Patch, Polygon
+
+    env = int(traj["envs"][column]) if "envs" in traj else column
+    sc = sim.scenarios[env]
+    fig, ax = plt.subplots(figsize=(SIZE[0] + 2.2, SIZE[1]))
     pts = sc.path.points(500)
-    ax.plot(pts[:, 0], pts[:, 1], color="0.6", lw=1.2, ls="--", label="centre path")
-    for x, y, r, R in sim.obstacles(0):
+    ax.plot(pts[:, 0], pts[:, 1], color="0.6", lw=1.2, ls="--", label="centre path R0(s)")
+    for x, y, r, R in sim.obstacles(env):
         ax.add_patch(Circle((x, y), R, fill=False, ls=":", color="tab:red"))
         ax.add_patch(Circle((x, y), r, color="tab:red", alpha=0.7))
-    pose, t = traj["pose"][:, 0], traj["t"][:, 0]
-    for i in range(pose.shape[1]):
-        ax.plot(pose[:, i, 0], pose[:, i, 1], lw=1.5, label=f"robot_{i}")
+    pose, des, t = traj["pose"][:, column], traj["desired_pose"][:, column], traj["t"][:, column]
+    n = pose.shape[1]
+    colours = [f"C{i % 10}" for i in range(n)]
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     stride = max(1, int(round(POLYGON_EVERY / dt)))
     for k in range(0, len(t), stride):
-        if pose.shape[1] >= 2:
-            ax.add_patch(Polygon(pose[k, :, :2], closed=True, fill=False, color="k", alpha=0.4))
+        if n >= 2:
+            ax.add_patch(Polygon(pose[k, :, :2], closed=True, fill=False, color="k", alpha=0.35, lw=0.8))
+        if bodies:
+            for i in range(n):
+                ax.add_patch(Circle(pose[k, i, :2], sc.body_radius, color=colours[i], alpha=0.15, lw=0))
+    arrow = 0.25  # m, heading arrows
+    for i in range(n):
+        c = colours[i]
+        ax.plot(pose[:, i, 0], pose[:, i, 1], lw=1.5, color=c, label=f"robot_{i}")
+        (x0, y0, h0), (x1, y1, h1), (xg, yg, hg) = pose[0, i], pose[-1, i], des[-1, i]
+        ax.plot(x0, y0, "o", color=c, ms=5)
+        ax.annotate(
+            "",
+            (x0 + arrow * np.cos(h0), y0 + arrow * np.sin(h0)),
+            (x0, y0),
+            arrowprops=dict(arrowstyle="-", color=c, lw=1.5),
+        )
+        ax.annotate(
+            "",
+            (x1 + arrow * np.cos(h1), y1 + arrow * np.sin(h1)),
+            (x1, y1),
+            arrowprops=dict(arrowstyle="-|>", color=c, lw=1.5),
+        )
+        ax.plot(xg, yg, "s", mfc="none", mec=c, ms=7)
+        ax.annotate(
+            "",
+            (xg + arrow * np.cos(hg), yg + arrow * np.sin(hg)),
+            (xg, yg),
+            arrowprops=dict(arrowstyle="-", color=c, lw=1, ls="--"),
+        )
+    marks = []
+    if "collided" in traj:
+        for k, i in _events(traj["collided"][:, column]):
+            ax.plot(*pose[k, i, :2], "X", color="red", mec="k", ms=11, zorder=5)
+            ax.annotate(
+                f"t={t[k]:.1f} s", pose[k, i, :2], (7, 5), textcoords="offset points", fontsize=7, bbox=LABEL_BOX
+            )
+            marks.append("collision")
+    if "trapped" in traj:
+        for k, i in _events(traj["trapped"][:, column]):
+            ax.plot(*pose[k, i, :2], "D", color="orange", mec="k", ms=8, zorder=5)
+            ax.annotate(
+                f"t={t[k]:.1f} s", pose[k, i, :2], (7, -11), textcoords="offset points", fontsize=7, bbox=LABEL_BOX
+            )
+            marks.append("trapped")
+    handles, labels = ax.get_legend_handles_labels()
+    extra = [
+        (Patch(color="tab:red", alpha=0.7), "obstacle: singular radius r"),
+        (Line2D([], [], color="tab:red", ls=":"), "obstacle: detection radius R"),
+        (Line2D([], [], color="k", alpha=0.35), f"formation every {POLYGON_EVERY:g} s"),
+        (Line2D([], [], marker="o", color="0.3", ls=""), "start (and heading)"),
+        (Line2D([], [], marker=">", color="0.3", ls=""), "end heading"),
+        (Line2D([], [], marker="s", mfc="none", mec="0.3", ls=""), "place-holder at the end"),
+    ]
+    if bodies:
+        extra.append((Patch(color="0.3", alpha=0.15), f"body, radius {sc.body_radius:g} m"))
+    if "collision" in marks:
+        extra.append((Line2D([], [], marker="X", color="red", mec="k", ls="", ms=9), "collision (time)"))
+    if "trapped" in marks:
+        extra.append((Line2D([], [], marker="D", color="orange", mec="k", ls=""), "robot trapped (time)"))
+    ax.legend(
+        handles + [h for h, _ in extra],
+        labels + [lab for _, lab in extra],
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        fontsize=8,
+        frameon=False,
+    )
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
 
 
-def error_figure(traj: dict, title: str, path: str) -> None:
+def error_figure(traj: dict, title: str, path: str, column: int = 0) -> None:
     plt = _plt()
-    pose, des, t = traj["pose"][:, 0], traj["desired_pose"][:, 0], traj["t"][:, 0]
+    pose, des, t = traj["pose"][:, column], traj["desired_pose"][:, column], traj["t"][:, column]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=SIZE, sharex=True)
     for i in range(pose.shape[1]):
         a1.plot(t, np.hypot(*(des[:, i, :2] - pose[:, i, :2]).T), label=f"robot_{i}")
@@ -101,10 +185,10 @@ def fobj_figure(curves: list, title: str, path: str) -> None:
     plt.close(fig)
 
 
-def write_all(trajectories: dict, out: str) -> list[str]:
-    """Every figure for ``{(scenario, policy, law, dt, perturb): (trajectory arrays, sim, seeds)}``
-    (the first recorded seed of each); returns the paths. File names carry the dt and the
-    perturbation only when the set holds more than one of them."""
+def write_all(trajectories: dict, out: str, bodies: bool = True) -> list[str]:
+    """Every figure for ``{(scenario, policy, law, dt, perturb): (trajectory arrays, sim, seeds)}``, one
+    set per recorded seed; returns the paths. File names carry the dt and the perturbation only when
+    the set holds more than one of them, and the seed when a job recorded more than one."""
     keys = list(trajectories)
     several_dt = len({k[3] for k in keys}) > 1
     several_perturb = len({k[4] for k in keys}) > 1
@@ -112,19 +196,22 @@ def write_all(trajectories: dict, out: str) -> list[str]:
     for (scenario, policy, law, dt, perturb), (traj, sim, seeds) in trajectories.items():
         setting = (f"dt{dt:g}",) if several_dt else ()
         setting += (f"p{perturb:g}",) if several_perturb else ()
-        name = _slug(scenario, policy, law, *setting)
-        title = f"{scenario}: {policy} ({law}), seed {seeds[0]}, dt = {dt:g} s" + (
-            f", start noise {perturb:g}" if perturb else ""
-        )
-        p = os.path.join(out, f"traj_{name}.png")
-        trajectory_figure(traj, sim, title, p)
-        q = os.path.join(out, f"errors_{name}.png")
-        error_figure(traj, title, q)
-        written += [p, q]
-        cell = (scenario, *setting)
-        by_cell.setdefault(cell, []).append((f"{policy} ({law})", traj["t"][:, 0], traj["f_obj"][:, 0]))
-    for cell, curves in by_cell.items():
+        for q, seed in enumerate(seeds):
+            per_seed = (f"seed{seed}",) if len(seeds) > 1 else ()
+            name = _slug(scenario, policy, law, *setting, *per_seed)
+            title = f"{scenario}: {policy} ({law}), seed {seed}, dt = {dt:g} s" + (
+                f", start noise {perturb:g}" if perturb else ""
+            )
+            p = os.path.join(out, f"traj_{name}.png")
+            trajectory_figure(traj, sim, title, p, column=q, bodies=bodies)
+            e = os.path.join(out, f"errors_{name}.png")
+            error_figure(traj, title, e, column=q)
+            written += [p, e]
+            cell = (scenario, *setting, *per_seed)
+            by_cell.setdefault(cell, (seed, []))[1].append((f"{policy} ({law})", traj["t"][:, q], traj["f_obj"][:, q]))
+    for cell, (seed, curves) in by_cell.items():
         p = os.path.join(out, f"fobj_{_slug(*cell)}.png")
-        fobj_figure(curves, f"{cell[0]}: F_obj" + (f" ({', '.join(cell[1:])})" if len(cell) > 1 else ""), p)
+        note = ", ".join(c for c in cell[1:] if not c.startswith("seed"))
+        fobj_figure(curves, f"{cell[0]}: F_obj, seed {seed}" + (f" ({note})" if note else ""), p)
         written.append(p)
     return written

@@ -337,6 +337,16 @@ def test_record_episode_writes_a_gif(tmp_path):
     frames = imageio.mimread(tmp_path / "ep.gif")
     assert len(frames) == 6 and frames[0].shape[:2] == (480, 480)
     assert not any(p.name.endswith(".tmp.gif") for p in tmp_path.iterdir())
+    from PIL import Image
+
+    for fps in (20, 10):  # each frame lasts 1/fps s, as the file says
+        save_animation(frames, str(tmp_path / f"fps{fps}.gif"), fps=fps)
+        with Image.open(tmp_path / f"fps{fps}.gif") as im:
+            durations = []
+            for k in range(im.n_frames):
+                im.seek(k)
+                durations.append(im.info["duration"])
+        assert durations == [1000 // fps] * 6
     with pytest.raises(ValueError, match=".gif or .mp4"):
         save_animation(frames, str(tmp_path / "ep.avi"))
     with pytest.raises(ValueError, match="render_mode='rgb_array'"):

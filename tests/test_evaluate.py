@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 
+import vs_formation_env as vfe
 from baselines import evaluate
 from baselines.evaluate import RESULTS_SCHEMA, main
 
@@ -44,7 +45,7 @@ def test_figures_are_real_images(tmp_path, capsys):
     assert run_cli(["--out", str(tmp_path), "--quiet", "--policy", "c1"], capsys)[0] == 0
     for name in ("traj_paper_set1_c1_P1.png", "errors_paper_set1_c1_P1.png", "fobj_paper_set1.png"):
         img = mpimg.imread(tmp_path / name)
-        assert img.shape[:2] == (600, 800)
+        assert img.shape[:2] == ((600, 1020) if name.startswith("traj_") else (600, 800))  # + the legend beside
         assert img[..., :3].std() > 0.05  # not blank
 
 
@@ -184,3 +185,46 @@ def test_validation_suite_defaults_to_the_validation_seeds():
     assert seeds == list(range(2_000_000, 2_000_100)) and scenarios[0].name == "random_easy_val_2000000"
     _, _, test_seeds = evaluate.resolve_scenarios("random_easy_test", None, None, {})
     assert not set(seeds) & set(test_seeds) and len(test_seeds) == 100
+
+
+def test_figure_events_are_the_steps_a_flag_turns_on():
+    from baselines.figures import _events
+
+    flags = np.array([[0, 0], [1, 0], [1, 0], [0, 1], [1, 1]], dtype=bool)
+    assert _events(flags) == [(1, 0), (3, 1), (4, 0)]
+
+
+def test_figures_all_draws_every_seed_and_marks_a_collision(tmp_path, capsys):
+    args = ["--scenario", "paper_set1", "--policy", "c2", "--seeds", "0,1", "--figures", "all"]
+    assert run_cli(args + ["--out", str(tmp_path), "--quiet", "--hide-bodies"], capsys)[0] == 0
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert names == [
+        "errors_paper_set1_c2_P1_seed0.png",
+        "errors_paper_set1_c2_P1_seed1.png",
+        "fobj_paper_set1_seed0.png",
+        "fobj_paper_set1_seed1.png",
+        "traj_paper_set1_c2_P1_seed0.png",
+        "traj_paper_set1_c2_P1_seed1.png",
+    ]
+    runs = json.loads((tmp_path / "results.json").read_text())["runs"]
+    assert all(r["metrics"]["collisions"] > 0 for r in runs)  # C2 hits set 1's first obstacle: a cross is drawn
+
+
+def test_the_trajectory_figure_marks_collisions_and_trapped_robots_where_they_happen(monkeypatch):
+    from baselines import figures
+    from baselines.evaluate import Job, run_job
+
+    drawn = {}
+    monkeypatch.setattr(figures, "_save", lambda fig, path: drawn.setdefault(path, fig))
+    for name, pol, law, marker, key in (
+        ("paper_set1", "c2", "P1", "X", "collided"),
+        ("paper_set2", "c1", "P2", "D", "trapped"),
+    ):
+        sc = vfe.get_scenario(name)
+        _, traj, sim = run_job(Job(name, [sc], [0], pol, law, sc.dt, 0.0), record=True)
+        figures.trajectory_figure(traj, sim, "t", name)
+        ax = drawn[name].axes[0]
+        at = [tuple(np.round(line.get_xydata()[0], 9)) for line in ax.lines if line.get_marker() == marker]
+        events = figures._events(traj[key][:, 0])
+        assert events and len(at) == len(events)
+        assert at == [tuple(np.round(traj["pose"][k, 0, i, :2], 9)) for k, i in events]

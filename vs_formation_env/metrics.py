@@ -155,6 +155,11 @@ class EpisodeMetrics:
         self._window_steps[ids] = k
         return k
 
+    @property
+    def trapped(self) -> np.ndarray:
+        """``(B, N)`` whether each robot is trapped now (the definition above), a copy."""
+        return self._trapped.copy()
+
     def update(self, record: StepRecord, dt, env_ids=None) -> None:
         """Fold in the record after a step of ``dt`` seconds (scalar or ``(B,)``)."""
         ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)

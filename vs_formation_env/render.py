@@ -2,8 +2,9 @@
 
 A fixed camera over the scenario's workspace: the centre path (the part
 travelled darker), obstacles with their detection rings, the robots with
-heading and body radius, their place-holders, the formation polygon and the
-C1 reference points.
+heading, body radius and id (a red rim while colliding), their place-holders,
+the formation polygon and the C1 reference points, a scale bar in metres and a
+legend.
 """
 
 from __future__ import annotations
@@ -65,8 +66,10 @@ class Renderer:
             ax.add_patch(Polygon(desired[:, :2], closed=True, fill=False, color="tab:green", alpha=0.5))
         ax.scatter(desired[:, 0], desired[:, 1], marker="x", color="tab:green", s=40, zorder=3)
         ax.scatter(reference[b, :, 0], reference[b, :, 1], marker="+", color="tab:orange", s=40, zorder=3)
-        for x, y, th in rec.pose[b]:
-            ax.add_patch(Circle((x, y), sc.body_radius, color="tab:blue", alpha=0.6, zorder=4))
+        hit = rec.collided[b]
+        for i, (x, y, th) in enumerate(rec.pose[b]):
+            edge = dict(ec="red", lw=2.5) if hit[i] else dict(ec="none")
+            ax.add_patch(Circle((x, y), sc.body_radius, fc="tab:blue", alpha=0.6, zorder=4, **edge))
             ax.plot(
                 [x, x + 1.3 * sc.body_radius * np.cos(th)],
                 [y, y + 1.3 * sc.body_radius * np.sin(th)],
@@ -74,13 +77,48 @@ class Renderer:
                 lw=2,
                 zorder=5,
             )
-        ax.text(0.02, 0.97, f"t = {rec.t[b]:.2f} s   s = {rec.s[b]:.2f}", transform=ax.transAxes, va="top")
+            ax.text(x, y - 1.6 * sc.body_radius, str(i), ha="center", va="top", fontsize=8, zorder=6)
+        self._scale_bar(ax, x0, x1, y0, y1)
+        ax.legend(handles=self._legend(), loc="upper right", fontsize=7, framealpha=0.8)
+        status = "   COLLISION" if hit.any() else ""
+        ax.text(
+            0.02,
+            0.97,
+            f"t = {rec.t[b]:.2f} s   s = {rec.s[b]:.2f} / {sc.path.s_end:.2f}{status}",
+            transform=ax.transAxes,
+            va="top",
+            color="red" if hit.any() else "k",
+        )
         self.fig.canvas.draw()
         if self.mode == "human":
             self.plt.pause(0.001)
             return None
         buf = np.asarray(self.fig.canvas.buffer_rgba())
         return buf[:, :, :3].copy()
+
+    @staticmethod
+    def _scale_bar(ax, x0, x1, y0, y1) -> None:
+        """A bar of a round length near 1/5 of the view, bottom left, labelled in metres."""
+        span = (x1 - x0) / 5
+        length = min((1, 2, 5, 10, 20, 50), key=lambda m: abs(m - span)) if span >= 0.75 else 0.5
+        bx, by = x0 + 0.04 * (x1 - x0), y0 + 0.05 * (y1 - y0)
+        ax.plot([bx, bx + length], [by, by], color="k", lw=3, solid_capstyle="butt")
+        ax.text(bx + length / 2, by + 0.015 * (y1 - y0), f"{length:g} m", ha="center", va="bottom", fontsize=8)
+
+    def _legend(self) -> list:
+        if getattr(self, "_handles", None) is None:
+            from matplotlib.lines import Line2D
+            from matplotlib.patches import Patch
+
+            self._handles = [
+                Patch(fc="tab:blue", alpha=0.6, label="robot body (id), heading"),
+                Line2D([], [], marker="x", color="tab:green", ls="", label="place-holder"),
+                Line2D([], [], marker="+", color="tab:orange", ls="", label="C1 reference"),
+                Patch(color="tab:red", alpha=0.8, label="obstacle r"),
+                Line2D([], [], color="tab:red", ls="--", alpha=0.6, label="detection R"),
+                Line2D([], [], color="0.35", lw=2, label="path travelled"),
+            ]
+        return self._handles
 
     def close(self):
         self.plt.close(self.fig)
@@ -100,8 +138,10 @@ def save_animation(frames, path: str, fps: int = 20) -> None:
     from .io import atomic_path
 
     with atomic_path(path) as tmp:
-        if ext == ".gif":
-            imageio.mimsave(tmp, list(frames), duration=1.0 / fps, loop=0)
+        if ext == ".gif":  # Pillow's GIF writer takes the frame duration in milliseconds
+            import imageio.v3 as iio
+
+            iio.imwrite(tmp, np.stack(list(frames)), extension=".gif", duration=round(1000 / fps), loop=0)
         else:
             imageio.mimsave(tmp, list(frames), fps=fps)
 

@@ -32,9 +32,16 @@ class Trajectory:
     formation_error: list = field(default_factory=list)
     f_obj: list = field(default_factory=list)
     s: list = field(default_factory=list)
+    collided: list = field(default_factory=list)
+    trapped: list = field(default_factory=list)
 
-    def add(self, rec) -> None:
+    def add(self, rec, trapped=None) -> None:
+        """Append the step of ``rec``; ``trapped``: the ``(B, N)`` trapped flags of the metrics."""
         ids = slice(None) if self.envs is None else self.envs
+        self.collided.append(rec.collided[ids].copy())
+        if trapped is None:
+            trapped = np.zeros(rec.collided.shape, dtype=bool)
+        self.trapped.append(trapped[ids].copy())
         self.t.append(rec.t[ids].copy())
         self.pose.append(rec.pose[ids].copy())
         self.desired_pose.append(rec.desired_pose[ids].copy())
@@ -83,7 +90,7 @@ def rollout(
         rec = sim.step(policy.act(sim))
         metrics.update(rec, sim.dt, np.flatnonzero(running))
         if traj is not None:
-            traj.add(rec)
+            traj.add(rec, metrics.trapped)
         terminated, truncated = clock.update(rec)
         running &= ~(terminated | truncated)
         if progress is not None:
