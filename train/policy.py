@@ -16,6 +16,16 @@ class CheckpointError(Exception):
     """A model or checkpoint file that is missing or cannot be read."""
 
 
+def missing_extra(modules: tuple[str, ...], extra: str, what: str) -> str | None:
+    """The one-line error for a CLI whose optional ``modules`` are not all installed, else None."""
+    import importlib.util
+
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if not missing:
+        return None
+    return f'{what} needs {", ".join(missing)}: pip install "vs-formation-env[{extra}]"'
+
+
 def load_model(path: str, env=None, **kwargs):
     """``PPO.load`` with a clear error for a missing or corrupt file.
 

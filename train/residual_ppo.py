@@ -37,7 +37,7 @@ from vs_formation_env.io import atomic_path, write_json
 from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS
 from vs_formation_env.task import EnvOptions
 
-from .policy import CONFIG_NAME, CheckpointError, load_model
+from .policy import CONFIG_NAME, CheckpointError, load_model, missing_extra
 
 
 @dataclass
@@ -447,11 +447,13 @@ def train(a: Args) -> int:
             file=sys.stderr,
             flush=True,
         )
-    runs = (
-        evaluate_model(model, a, os.path.join(a.out, "eval_final"), seeds=list(TEST_SEEDS), figures=True, quiet=False)
-        if a.eval_freq
-        else []
-    )
+    runs = []
+    if a.eval_freq:
+        figures = importlib.util.find_spec("matplotlib") is not None  # the train extra does not need plot's
+        if not figures:
+            print('note: no figures in eval_final/ (pip install "vs-formation-env[plot]" for them)', file=sys.stderr)
+        final = os.path.join(a.out, "eval_final")
+        runs = evaluate_model(model, a, final, seeds=list(TEST_SEEDS), figures=figures, quiet=False)
     write_json(
         os.path.join(a.out, "train_summary.json"),
         {
@@ -468,9 +470,9 @@ def train(a: Args) -> int:
 def main(argv=None) -> int:
     ns = build_parser().parse_args(argv)
     args = Args(**vars(ns))
-    missing = [m for m in ("stable_baselines3", "torch") if importlib.util.find_spec(m) is None]
-    if missing:
-        print(f'error: training needs {", ".join(missing)}: pip install "vs-formation-env[train]"', file=sys.stderr)
+    problem = missing_extra(("stable_baselines3", "torch"), "train", "training")
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     try:
         return train(args)
