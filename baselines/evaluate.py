@@ -250,13 +250,15 @@ def setting_overrides(dt: float | None, perturb: float) -> dict:
 
 
 # ---- running -------------------------------------------------------------------------------
-def run_job(job: Job, record: bool):
-    """Run one job batched; returns (run dicts, trajectory arrays of ``job.record`` or None, sim)."""
+def run_job(job: Job, record: bool, progress=None):
+    """Run one job batched; returns (run dicts, trajectory arrays of ``job.record`` or None, sim).
+
+    :param progress: optional ``(simulated time of the furthest env, horizon)`` callback."""
     sim = vfe.FormationSim(job.scenarios)
     factory = job.factory if job.factory is not None else make_policy(job.policy_spec)
     policy = factory()
     envs = list(job.record) if record else False
-    metrics, traj = vfe.rollout(sim, policy, seed=job.seeds, record_trajectory=envs)
+    metrics, traj = vfe.rollout(sim, policy, seed=job.seeds, record_trajectory=envs, progress=progress)
     runs = [
         dict(
             scenario=job.label,
@@ -623,10 +625,12 @@ def run_and_write(
     for n, job in enumerate(jobs):
         if bar:
             bar(n, job)
-        job_runs, traj, sim = run_job(job, record=(figures or paper) and bool(job.record))
+        job_runs, traj, sim = run_job(job, record=(figures or paper) and bool(job.record), progress=bar and bar.tick)
         runs.extend(job_runs)
         if traj is not None:
             trajectories[job.key] = (traj, sim, [job.seeds[i] for i in job.record])
+    if bar:
+        bar.done()
     rows = aggregate(runs)
     comps = comparisons(runs, baseline)
     if paper:
@@ -671,17 +675,36 @@ def _figure_job(key: tuple, paper: bool, jobs: list[Job]) -> bool:
     return perturb == 0 and dt == nearest
 
 
-def _progress(total: int):
-    def show(n, job):
-        print(
-            f"[{n + 1}/{total}] {job.label} / {job.policy_spec} / {job.law} / dt {job.dt:g}"
-            + (f" / perturb {job.perturb:g}" if job.perturb else "")
-            + f" ({len(job.seeds)} seed{'s' if len(job.seeds) != 1 else ''})",
-            file=sys.stderr,
-            flush=True,
-        )
+class _Progress:
+    """One line per job on stderr; on a terminal, that line also counts the simulated seconds."""
 
-    return show
+    def __init__(self, total: int):
+        self.total, self.tty, self.line, self.shown = total, sys.stderr.isatty(), "", -1.0
+
+    def __call__(self, n: int, job: Job) -> None:
+        self.done()  # end the previous job's line
+        self.line = (
+            f"[{n + 1}/{self.total}] {job.label} / {job.policy_spec} / {job.law} / dt {job.dt:g}"
+            + (f" / perturb {job.perturb:g}" if job.perturb else "")
+            + f" ({len(job.seeds)} seed{'s' if len(job.seeds) != 1 else ''})"
+        )
+        self.shown = -1.0
+        end = "" if self.tty else "\n"
+        print(self.line, end=end, file=sys.stderr, flush=True)
+
+    def tick(self, t: float, horizon: float) -> None:
+        if self.tty and t - self.shown >= 1.0:  # at most once per simulated second
+            self.shown = t
+            print(f"\r{self.line}: t = {t:.0f} of at most {horizon:.0f} s", end="", file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        if self.tty and self.line:
+            print(file=sys.stderr, flush=True)
+            self.line = ""
+
+
+def _progress(total: int) -> _Progress:
+    return _Progress(total)
 
 
 if __name__ == "__main__":
