@@ -106,12 +106,18 @@ def test_zero_residual_returns_equal_the_scripted_baseline_bit_for_bit():
         np.testing.assert_array_equal(returns[3 * b : 3 * b + 3], ret)
 
 
-def test_untrained_residual_policy_is_c1_exactly(tmp_path):
-    args = residual_ppo.Args(n_envs=2, out=str(tmp_path))
+@pytest.mark.parametrize(
+    "flags",
+    [{}, {"decision_period": 1, "residual_scale": 0.3, "include_c1_action": False, "shield_clearance": 0.0}],
+    ids=["default recipe", "short-horizon recipe"],
+)
+def test_untrained_residual_policy_is_c1_exactly(tmp_path, flags):
+    args = residual_ppo.Args(n_envs=2, out=str(tmp_path), **flags)
     model = residual_ppo.new_model(args, residual_ppo.make_venv(args))
     sc = vfe.get_scenario("paper_set1")
-    learned = LearnedPolicy(model, EnvOptions(action_mode="residual", residual_scale=0.3))
-    (m_ppo,), _ = vfe.rollout(vfe.FormationSim(sc), learned)
+    _, options = residual_ppo.task_of(args)  # the task the model is trained and evaluated on
+    assert options.action_mode == "residual" and options.residual_scale == args.residual_scale
+    (m_ppo,), _ = vfe.rollout(vfe.FormationSim(sc), LearnedPolicy(model, options))
     (m_c1,), _ = vfe.rollout(vfe.FormationSim(sc), vfe.C1Policy())
     assert m_ppo == m_c1
 

@@ -52,18 +52,19 @@ class Args:
     """Formations simulated in parallel (slots = n_envs x robots)."""
     action_mode: str = "residual"
     """``residual`` (C1 plus a learned correction) or ``absolute`` (PPO from scratch)."""
-    residual_scale: float = 0.3
-    """A full residual adds this fraction of (v_max, w_max)."""
+    residual_scale: float = 2.0
+    """A full residual adds this fraction of (v_max, w_max): 2 lets the policy override C1 entirely
+    (C1's action is within the limits, so C1 plus twice the limits reaches any action)."""
     centralised: bool = False
     """One slot per formation with the joint observation and action, instead of one per robot."""
     dt: float = 0.01
     """Control period, s."""
-    include_c1_action: bool = False
-    """Show each robot C1's action in its observation (useful with full authority, ``--residual-scale 2``)."""
-    shield_clearance: float = 0.0
+    include_c1_action: bool = True
+    """Show each robot C1's action in its observation (what a full-authority residual corrects)."""
+    shield_clearance: float = 0.05
     """The shield, m (0: off): within this distance of a collision a robot gets C1's action. Saved with
     the model, so evaluation uses the same shield."""
-    decision_period: int = 1
+    decision_period: int = 10
     """Control periods each action is held for (the policy decides every ``decision_period * dt`` s;
     C1 and the simulator keep ``dt``). ``gamma`` is per decision, so its horizon grows with it."""
     n_steps: int = 64
@@ -75,9 +76,10 @@ class Args:
     learning_rate: float = 3e-4
     """Adam learning rate."""
     gamma: float = 0.995
-    """Discount factor (per 10 ms step)."""
+    """Discount factor per decision: a horizon of 1 / (1 - gamma) = 200 decisions, 20 s at the default
+    decision period of 10 x 10 ms (a detour round an obstacle pays off over tens of seconds)."""
     gae_lambda: float = 0.95
-    """GAE lambda."""
+    """GAE lambda: advantages average returns over about 1 / (1 - gamma lambda) = 18 decisions (1.8 s)."""
     clip_range: float = 0.2
     """PPO clip range."""
     ent_coef: float = 0.0
