@@ -28,6 +28,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 #: files the tools write at run time (named in docs and help texts, never in the repository)
 OUTPUT_NAMES = {
     "results.json",
+    "benchmarks/results.json",
     "results.csv",
     "summary.md",
     "paper_report.md",

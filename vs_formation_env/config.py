@@ -105,9 +105,11 @@ class Obstacle:
 
     def __post_init__(self):
         for name in ("x", "y"):
-            object.__setattr__(self, name, check_number(f"obstacle.{name}", getattr(self, name)))
-        object.__setattr__(self, "r", check_number("obstacle.r", self.r, low=0.0, low_open=True))
-        R = check_number("obstacle.R", self.R, low=0.0, low_open=True)
+            object.__setattr__(
+                self, name, check_number(f"obstacle.{name}", getattr(self, name), low=-MAX_COORD, high=MAX_COORD)
+            )
+        object.__setattr__(self, "r", check_number("obstacle.r", self.r, low=1e-6, high=MAX_RADIUS))
+        R = check_number("obstacle.R", self.R, low=1e-6, high=10 * MAX_RADIUS)
         if R <= self.r:
             raise ValueError(f"obstacle.R must be greater than obstacle.r = {self.r}, got {self.R!r}")
         object.__setattr__(self, "R", R)
@@ -126,6 +128,28 @@ class Obstacle:
         if isinstance(value, (list, tuple)) and len(value) == 4:
             return cls(*value)
         raise ValueError(f"{where} must be (x, y, r, R) or a table with keys x, y, r, R; got {value!r}")
+
+
+#: The range of each numeric :class:`Scenario` field, ``name: (low, high, low excluded)``: physical
+#: bounds that keep every kernel, observation bound and reward finite (docs/scenario_toml.md).
+SCENARIO_RANGES = {
+    "alpha": (0.0, 100.0, False),
+    "k": (0.0, 1e4, True),
+    "v_max": (0.0, 100.0, True),  # m/s
+    "w_max": (0.0, 1000.0, True),  # rad/s
+    "body_radius": (0.0, 100.0, True),  # m
+    "robot_r": (1e-6, 100.0, False),  # m
+    "robot_R": (1e-6, 1000.0, False),  # m
+    "dt": (1e-5, 1.0, False),  # s
+    "init_pos_noise": (0.0, 100.0, False),  # m
+    "init_heading_noise": (0.0, 10.0, False),  # rad
+    "settle_time": (0.0, 1e6, False),  # s
+    "time_limit": (0.0, 1e6, True),  # s
+}
+#: Bounds of positions (offsets, obstacle centres and the workspace) and of obstacle radii, m.
+MAX_COORD = 1e5
+MAX_OFFSET = 1e3
+MAX_RADIUS = 1e4
 
 
 @dataclass(frozen=True)
@@ -198,22 +222,18 @@ class Scenario:
         check_choice("path_law", self.path_law, PATH_LAWS)
         check_choice("law_form", self.law_form, LAW_FORMS)
         check_choice("collision_model", self.collision_model, COLLISION_MODELS)
-        set_("alpha", check_number("alpha", self.alpha, low=0.0))
-        set_("k", check_number("k", self.k, low=0.0, low_open=True))
-        for name in ("v_max", "w_max", "body_radius", "robot_r", "robot_R", "dt"):
-            set_(name, check_number(name, getattr(self, name), low=0.0, low_open=True))
+        for name, (low, high, low_open) in SCENARIO_RANGES.items():
+            if name == "time_limit" and self.time_limit is None:
+                continue
+            set_(name, check_number(name, getattr(self, name), low=low, high=high, low_open=low_open))
         if self.robot_R <= self.robot_r:
             raise ValueError(f"robot_R must be greater than robot_r = {self.robot_r}, got {self.robot_R!r}")
-        if self.dt > 1.0:
-            raise ValueError(f"dt must be a finite number in (0, 1.0] s, got {self.dt!r}")
         set_("substeps", check_int("substeps", self.substeps, low=1, high=1000))
-        set_("init_pos_noise", check_number("init_pos_noise", self.init_pos_noise, low=0.0))
-        set_("init_heading_noise", check_number("init_heading_noise", self.init_heading_noise, low=0.0))
-        set_("settle_time", check_number("settle_time", self.settle_time, low=0.0))
-        if self.time_limit is not None:
-            set_("time_limit", check_number("time_limit", self.time_limit, low=0.0, low_open=True))
         if self.workspace is not None:
-            ws = tuple(check_number(f"workspace[{n}]", v) for n, v in enumerate(_seq(self.workspace, "workspace", 4)))
+            ws = tuple(
+                check_number(f"workspace[{n}]", v, low=-MAX_COORD, high=MAX_COORD)
+                for n, v in enumerate(_seq(self.workspace, "workspace", 4))
+            )
             if not (ws[0] < ws[1] and ws[2] < ws[3]):
                 raise ValueError(f"workspace must be (xmin, xmax, ymin, ymax) with min < max, got {ws}")
             set_("workspace", ws)
@@ -297,4 +317,8 @@ def _check_offsets(offsets) -> tuple:
         raise ValueError(f"offsets must be an (N, 2) list of (lx, ly) pairs, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError("offsets must be finite numbers (found NaN or inf)")
+    if np.abs(arr).max() > MAX_OFFSET:
+        raise ValueError(
+            f"offsets must be within {MAX_OFFSET:g} m of the structure's centre, got {np.abs(arr).max():g}"
+        )
     return tuple((float(a), float(b)) for a, b in arr)

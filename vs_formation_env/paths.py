@@ -116,10 +116,22 @@ class Path:
             raise ValueError("path table holds a NaN or inf")
         if np.any(np.diff(table[:, S0]) <= 0):
             raise ValueError("path segments must start at strictly increasing s")
-        if not (math.isfinite(self.s_end) and self.s_end > 0):
-            raise ValueError(f"path s_end must be a finite number > 0, got {self.s_end}")
+        if not (math.isfinite(self.s_end) and 0 < self.s_end <= MAX_DURATION):
+            raise ValueError(
+                f"path s_end (its nominal duration) must be a number in (0, {MAX_DURATION:g}] s, got {self.s_end}"
+            )
         table.setflags(write=False)
         object.__setattr__(self, "table", table)
+        probe = self.evaluate(np.linspace(0.0, self.s_end, 4 * self.n_segments + 1))
+        if not np.all(np.abs(probe[:, 0]) <= MAX_EXTENT):
+            raise ValueError(f"path must stay within {MAX_EXTENT:g} m of the origin in x and y")
+        if not np.all(np.abs(probe[:, 1]) <= MAX_SPEED):
+            raise ValueError(f"path speed |dR0/ds| must be at most {MAX_SPEED:g} m per unit of s")
+        if not (np.all(np.abs(probe[:, 2]) <= MAX_SPEED**2 / MIN_RADIUS) and np.all(np.abs(probe[:, 3]) <= MAX_JERK)):
+            raise ValueError(
+                f"path bends too sharply: its turning radius must be at least {MIN_RADIUS:g} m at a speed of "
+                f"{MAX_SPEED:g} (|d2R0/ds2| <= {MAX_SPEED**2 / MIN_RADIUS:g}, |d3R0/ds3| <= {MAX_JERK:g})"
+            )
 
     @property
     def n_segments(self) -> int:
@@ -144,6 +156,16 @@ class Path:
     def points(self, n: int = 400) -> np.ndarray:
         """``n`` points ``(n, 2)`` along the path from s = 0 to s_end, for drawing."""
         return self.evaluate(np.linspace(0.0, self.s_end, n))[:, 0, :]
+
+
+#: Physical bounds of a path (they keep every kernel finite): its points within this many metres of
+#: the origin, its nominal duration s_end, and its speed |dR0/ds| in m per unit of s.
+MAX_EXTENT = 1e5
+MAX_DURATION = 1e6
+MAX_SPEED = 100.0
+#: ... and its bending: |d2R0/ds2| at most MAX_SPEED^2 / MIN_RADIUS, |d3R0/ds3| at most MAX_JERK.
+MIN_RADIUS = 1e-3
+MAX_JERK = 1e12
 
 
 def _row(s0, duration, x_poly=(0, 0, 0, 0), y_poly=(0, 0, 0, 0), x_sin=(), y_sin=()):

@@ -77,6 +77,17 @@ def team_info(rec: StepRecord, b: int) -> dict:
     return out
 
 
+#: The range of each numeric :class:`EnvOptions` weight, ``name: (low, high, low excluded)``:
+#: bounds that keep every reward finite.
+OPTION_RANGES = {
+    "residual_scale": (0.0, 10.0, False),
+    "collision_penalty": (0.0, 1e6, False),
+    "tracking_weight": (0.0, 1e3, False),
+    "progress_weight": (0.0, 1e3, False),
+    "gamma_cap": (0.0, 1e6, True),
+}
+
+
 @dataclass(frozen=True)
 class EnvOptions:
     """Options of the environment faces (the task itself is the :class:`Scenario`)."""
@@ -119,14 +130,13 @@ class EnvOptions:
 
     def __post_init__(self):
         check_choice("action_mode", self.action_mode, ACTION_MODES)
-        for name in ("residual_scale", "collision_penalty", "tracking_weight", "progress_weight"):
-            check_number(name, getattr(self, name), low=0.0)
-        check_number("gamma_cap", self.gamma_cap, low=0.0, low_open=True)
+        for name, (low, high, low_open) in OPTION_RANGES.items():
+            check_number(name, getattr(self, name), low=low, high=high, low_open=low_open)
         for name in ("terminate_on_collision", "include_c1_action"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if self.max_steps is not None:
-            check_int("max_steps", self.max_steps, low=1)
+            check_int("max_steps", self.max_steps, low=1, high=10**9)
         check_int("k_obstacles", self.k_obstacles, low=0, high=64)
         check_int("k_robots", self.k_robots, low=0, high=64)
         check_int("decision_period", self.decision_period, low=1, high=10_000)
