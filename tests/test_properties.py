@@ -168,3 +168,60 @@ def test_reference_stays_finite_when_eta_toggles_every_step():
         etas.append(bool(sim.record.eta[0, 0]))
         sim.step(np.array([[[0.1 if k % 2 == 0 else -0.1, 0.0]]]))
     assert sum(a != b for a, b in zip(etas, etas[1:], strict=False)) > 150  # it really toggled
+
+
+def _edge_value(draw, low, high, low_open):
+    """A value at an edge of [low, high] or log-uniform inside it (the ranges span decades)."""
+    lo = max(low, 1e-9) if low_open or low == 0 else low
+    pick = draw(st.sampled_from(["low", "high", "inside"]))
+    if pick == "low":
+        return float(np.nextafter(low, np.inf)) if low_open else float(low)
+    if pick == "high":
+        return float(high)
+    return float(10 ** draw(st.floats(math.log10(lo), math.log10(high))))
+
+
+@st.composite
+def extreme_scenarios(draw):
+    """Scenarios with fields drawn over the whole documented ranges (config.SCENARIO_RANGES)."""
+    from vs_formation_env.config import SCENARIO_RANGES
+
+    kw = {}
+    for name in ("alpha", "k", "v_max", "w_max", "body_radius", "dt", "init_pos_noise", "init_heading_noise"):
+        kw[name] = _edge_value(draw, *SCENARIO_RANGES[name])
+    lo_r, hi_r, _ = SCENARIO_RANGES["robot_r"]
+    kw["robot_r"] = _edge_value(draw, lo_r, 1.0, False)
+    kw["robot_R"] = kw["robot_r"] * draw(st.sampled_from([1.0 + 1e-9, 1.5, 100.0]))
+    r = _edge_value(draw, 1e-6, 10.0, False)
+    obstacles = [
+        (draw(st.floats(-5, 5)), draw(st.floats(-5, 5)), r, r * draw(st.sampled_from([1.0 + 1e-9, 2.0, 50.0])))
+    ]
+    return vfe.Scenario(
+        name="edges",
+        path={"kind": "line", "start": [0, 0], "end": [3, 0]},
+        offsets=[(0.0, 0.0), (-0.5, 0.4)],
+        obstacles=obstacles,
+        path_law=draw(st.sampled_from(["time", "P1", "P2"])),
+        collision_model=draw(st.sampled_from(["paper", "body"])),
+        **kw,
+    )
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(sc=extreme_scenarios(), seed=st.integers(0, 1000), residual_scale=st.sampled_from([0.0, 2.0, 10.0]))
+def test_the_documented_ranges_keep_observations_actions_and_rewards_finite(sc, seed, residual_scale):
+    """Every value the validation admits, up to its bounds: no NaN or inf reaches a learner."""
+    env = vfe.parallel_env(
+        sc, action_mode="residual", residual_scale=residual_scale, terminate_on_collision=False, max_steps=6,
+        gamma_cap=1e6, collision_penalty=1e6, tracking_weight=1e3, progress_weight=1e3,
+    )  # fmt: skip
+    obs, _ = env.reset(seed=seed)
+    space = env.observation_space(env.possible_agents[0])
+    rng = np.random.default_rng(seed)
+    while env.agents:
+        base = env.baseline_actions()
+        assert all(np.isfinite(a).all() for a in base.values())
+        for o in obs.values():
+            assert np.isfinite(o).all() and space.contains(o)
+        obs, rew, *_ = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
+        assert all(math.isfinite(r) for r in rew.values())
