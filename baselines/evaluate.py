@@ -533,10 +533,14 @@ def plan(args) -> list[Job]:
     specs = args.scenario or ["paper_set1"]
     if len(set(specs)) != len(specs):
         raise UsageError(f"--scenario names a scenario twice: {specs}")
-    jobs = []
+    jobs, label_of = [], {}
     for spec in specs:
         for dt in dts:
             label, scs, sds = resolve_scenarios(spec, seeds, args.law, setting_overrides(dt, sigma))
+            if label_of.setdefault(label, spec) != spec:  # results are keyed by name: one name, one scenario
+                raise UsageError(
+                    f"--scenario {label_of[label]!r} and {spec!r} are both named {label!r}; rename one (its 'name' field)"
+                )
             if len({s.n_robots for s in scs}) > 1:
                 raise UsageError(f"scenario {spec!r} mixes robot counts across seeds")
             for pol in policies:

@@ -228,3 +228,14 @@ def test_the_trajectory_figure_marks_collisions_and_trapped_robots_where_they_ha
         events = figures._events(traj[key][:, 0])
         assert events and len(at) == len(events)
         assert at == [tuple(np.round(traj["pose"][k, 0, i, :2], 9)) for k, i in events]
+
+
+def test_two_scenarios_with_one_name_are_refused_not_merged(tmp_path, capsys):
+    for tag, end in (("a", 2), ("b", 3)):
+        (tmp_path / f"{tag}.toml").write_text(
+            f'name = "twin"\noffsets = [[0, 0]]\n[path]\nkind = "line"\nstart = [0, 0]\nend = [{end}, 0]\n'
+        )
+    out = tmp_path / "out"
+    args = ["--scenario", str(tmp_path / "a.toml"), "--scenario", str(tmp_path / "b.toml"), "--out", str(out)]
+    code, _, err = run_cli(args, capsys)
+    assert code == 2 and "are both named 'twin'" in err and not out.exists()
