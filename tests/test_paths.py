@@ -129,3 +129,20 @@ def test_lemniscate_is_a_figure_eight_with_mean_speed():
 def test_bad_path_specs_are_rejected(spec, match):
     with pytest.raises(ValueError, match=match):
         paths.make_path(spec)
+
+
+def test_spline_second_derivatives_solve_the_natural_spline_system_in_linear_memory():
+    from vs_formation_env import paths
+
+    # three points, equal chords h: 2 (h + h) M1 = 6 ((y2 - y1) / h - (y1 - y0) / h), so M1_y = -3 / h^2
+    p = paths.spline([(0.0, 0.0), (1.0, 1.0), (2.0, 0.0)], speed=0.5)
+    h = np.sqrt(2.0) / 0.5
+    m1 = 2 * p.table[1, [paths.X_POLY + 2, paths.Y_POLY + 2]]  # the segment's s^2 coefficient is M1 / 2
+    np.testing.assert_allclose(m1, [0.0, -3.0 / h**2], atol=1e-15)
+    # a long spline builds (a dense solve would need 20000^2 doubles, 3.2 GB)
+    rng = np.random.default_rng(0)
+    pts = np.cumsum(np.c_[np.ones(20000), rng.uniform(-1, 1, 20000)], axis=0)
+    long = paths.spline(pts.tolist())
+    assert long.n_segments == 19999
+    knots = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T) / 0.2)])
+    np.testing.assert_allclose(long.evaluate(knots[::997])[:, 0], pts[::997], atol=1e-9)

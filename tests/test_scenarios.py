@@ -86,3 +86,20 @@ def test_polygon_formation():
     pts = np.array(polygon_formation(6, 0.8))
     np.testing.assert_allclose(np.hypot(*pts.T), 0.8)
     assert pts[0] == pytest.approx((0.8, 0.0))
+
+
+def test_scenario_files_are_regular_small_files_and_errors_name_them(tmp_path):
+    from vs_formation_env.scenarios import MAX_TOML_BYTES, load_toml
+
+    with pytest.raises(ValueError, match="is not a regular file"):
+        load_toml("/dev/null")
+    with pytest.raises(ValueError, match="is not a regular file"):
+        load_toml(tmp_path)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * MAX_TOML_BYTES + "\n")
+    with pytest.raises(ValueError, match=f"scenario files may hold at most {MAX_TOML_BYTES}"):
+        load_toml(big)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('offsets = [[0, 0]]\ndt = 5\n[path]\nkind = "line"\nstart = [0, 0]\nend = [1, 0]\n')
+    with pytest.raises(ValueError, match=r"scenario file '.*bad.toml': dt must be a finite number in \[1e-05, 1.0\]"):
+        load_toml(bad)

@@ -348,17 +348,20 @@ def spline(waypoints: Sequence[Sequence[float]], speed: float = 0.2) -> Path:
     knots = np.concatenate([[0.0], np.cumsum(h)])
     second = np.zeros_like(pts)  # natural spline: zero second derivative at both ends
     n = len(pts)
-    if n > 2:
-        A = np.zeros((n - 2, n - 2))
-        rhs = np.zeros((n - 2, 2))
-        for k in range(1, n - 1):
-            A[k - 1, k - 1] = 2 * (h[k - 1] + h[k])
-            if k > 1:
-                A[k - 1, k - 2] = h[k - 1]
-            if k < n - 2:
-                A[k - 1, k] = h[k]
-            rhs[k - 1] = 6 * ((pts[k + 1] - pts[k]) / h[k] - (pts[k] - pts[k - 1]) / h[k - 1])
-        second[1:-1] = np.linalg.solve(A, rhs)
+    if n > 2:  # the tridiagonal system of the inner second derivatives, by the Thomas algorithm: O(n)
+        slope = np.diff(pts, axis=0) / h[:, None]
+        rhs = 6 * (slope[1:] - slope[:-1])
+        diag = 2 * (h[:-1] + h[1:])
+        off = h[1:-1]  # A[k, k+1] = A[k+1, k] = h[k+1]
+        c, d = np.zeros(n - 2), np.zeros((n - 2, 2))
+        c[0], d[0] = (off[0] / diag[0] if n > 3 else 0.0), rhs[0] / diag[0]
+        for k in range(1, n - 2):
+            denom = diag[k] - off[k - 1] * c[k - 1]
+            c[k] = off[k] / denom if k < n - 3 else 0.0
+            d[k] = (rhs[k] - off[k - 1] * d[k - 1]) / denom
+        for k in range(n - 4, -1, -1):
+            d[k] -= c[k] * d[k + 1]
+        second[1:-1] = d
     rows = []
     for k in range(n - 1):
         hk, m0, m1 = h[k], second[k], second[k + 1]

@@ -12,6 +12,7 @@ import functools
 import inspect
 import math
 import os
+import stat
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -237,6 +238,10 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
 }
 
 
+#: The largest scenario file read, bytes (a spline of some 40,000 waypoints).
+MAX_TOML_BYTES = 1 << 20
+
+
 def load_toml(path: str | os.PathLike, **overrides) -> Scenario:
     """A scenario from a TOML file (parsed with the standard safe loader).
 
@@ -244,15 +249,29 @@ def load_toml(path: str | os.PathLike, **overrides) -> Scenario:
     spec table (see :func:`vs_formation_env.paths.make_path`) and
     ``[[obstacles]]`` tables of ``x, y, r, R``.
     """
+    where = f"scenario file {os.fspath(path)!r}"
     try:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"{where} is not a regular file")
+        if info.st_size > MAX_TOML_BYTES:
+            raise ValueError(f"{where} is {info.st_size} bytes; scenario files may hold at most {MAX_TOML_BYTES}")
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read(MAX_TOML_BYTES + 1)
+        if len(raw) > MAX_TOML_BYTES:  # it grew since the stat
+            raise ValueError(f"{where} holds more than {MAX_TOML_BYTES} bytes")
+        data = tomllib.loads(raw.decode("utf-8"))
     except OSError as exc:
-        raise ValueError(f"scenario file {os.fspath(path)!r} cannot be read: {exc.strerror}") from None
+        raise ValueError(f"{where} cannot be read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{where} is not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"scenario file {os.fspath(path)!r} is not valid TOML: {exc}") from None
+        raise ValueError(f"{where} is not valid TOML: {exc}") from None
     data.setdefault("name", os.path.splitext(os.path.basename(os.fspath(path)))[0])
-    sc = Scenario.from_dict(data)
+    try:
+        sc = Scenario.from_dict(data)
+    except ValueError as exc:  # the field's own message, with the file it came from
+        raise ValueError(f"{where}: {exc}") from None
     return sc.replace(**overrides) if overrides else sc
 
 
