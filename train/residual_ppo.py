@@ -64,6 +64,10 @@ class Args:
     shield_clearance: float = 0.05
     """The shield, m (0: off): within this distance of a collision a robot gets C1's action. Saved with
     the model, so evaluation uses the same shield."""
+    gamma_cap: float = 10.0
+    """Cap on Gamma_i in the reward and the observation (``EnvOptions.gamma_cap``)."""
+    collision_penalty: float = 10.0
+    """Reward penalty of a robot's collision, which also ends the episode (``EnvOptions.collision_penalty``)."""
     decision_period: int = 10
     """Control periods each action is held for (the policy decides every ``decision_period * dt`` s;
     C1 and the simulator keep ``dt``). ``gamma`` is per decision, so its horizon grows with it."""
@@ -242,6 +246,8 @@ def task_of(a: Args) -> tuple[dict, EnvOptions]:
         decision_period=a.decision_period,
         include_c1_action=a.include_c1_action,
         shield_clearance=a.shield_clearance,
+        gamma_cap=a.gamma_cap,
+        collision_penalty=a.collision_penalty,
     )
 
 
