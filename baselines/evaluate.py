@@ -538,9 +538,8 @@ def plan(args) -> list[Job]:
         for dt in dts:
             label, scs, sds = resolve_scenarios(spec, seeds, args.law, setting_overrides(dt, sigma))
             if label_of.setdefault(label, spec) != spec:  # results are keyed by name: one name, one scenario
-                raise UsageError(
-                    f"--scenario {label_of[label]!r} and {spec!r} are both named {label!r}; rename one (its 'name' field)"
-                )
+                first = label_of[label]
+                raise UsageError(f"--scenario {first!r} and {spec!r} are both named {label!r}; rename one (its 'name')")
             if len({s.n_robots for s in scs}) > 1:
                 raise UsageError(f"scenario {spec!r} mixes robot counts across seeds")
             for pol in policies:

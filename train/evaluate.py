@@ -7,8 +7,9 @@ was trained on (``--seeds`` takes ``baselines.evaluate``'s syntax: the test
 seeds 1000000-1000099, or validation seeds 2000000-2000099 for choosing a
 checkpoint). The model's ``config.json`` (written by ``train.residual_ppo``)
 must sit beside it or one folder up: it holds the task the model was trained
-on, which evaluation rebuilds exactly. SB3 models are pickles inside zip files:
-load only files you trust.
+on, which evaluation rebuilds exactly. A ``train.rllib_ppo`` run folder, or one
+of its checkpoint folders, is evaluated the same way (docs/rllib.md). SB3 models
+are pickles inside zip files: load only files you trust.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import sys
 from baselines.evaluate import UsageError, parse_seeds
 from vs_formation_env.scenarios import SPLITS, TEST_SEEDS
 
-from .policy import CheckpointError, env_options, load_model, read_config
+from .policy import CheckpointError, env_options, load_model, missing_extra, read_config
 from .residual_ppo import Args, evaluate_model
 
 
@@ -43,7 +44,7 @@ def main(argv=None) -> int:
         epilog=__doc__.split("\n\n", 1)[1],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    ap.add_argument("--model", required=True, help="path to model.zip (or a checkpoint)")
+    ap.add_argument("--model", required=True, help="path to model.zip (or a checkpoint), or a train.rllib_ppo run")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument(
         "--seeds", default=f"{TEST_SEEDS[0]}-{TEST_SEEDS[-1]}", help="e.g. 1000000-1000099 or 2000000-2000019"
@@ -52,14 +53,26 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     args = ap.parse_args(argv)
     try:
-        if not os.path.isfile(args.model):
+        rllib = os.path.isdir(args.model)  # a train.rllib_ppo run (train/rllib_policy.py)
+        if not rllib and not os.path.isfile(args.model):
             raise CheckpointError(f"model file {args.model!r} does not exist")
         seeds = parse_seeds(args.seeds)
         split = split_of(seeds)
-        config = read_config(args.model)
-        model = load_model(args.model, device="cpu")
-        train_args = Args(**{k: v for k, v in config.items() if k in Args.__dataclass_fields__})
-        task = (config.get("scenario_overrides", {"dt": train_args.dt}), env_options(config))
+        if not args.no_figures and (problem := missing_extra(("matplotlib",), "plot", "figures")) is not None:
+            raise UsageError(f"{problem} (or pass --no-figures)")
+        if not rllib and (problem := missing_extra(("stable_baselines3", "torch"), "train", "an SB3 model")):
+            raise UsageError(problem)
+        if rllib:
+            try:
+                from .rllib_policy import load_run
+            except ImportError as exc:
+                raise CheckpointError(f'{args.model!r} is an RLlib run: pip install -e ".[rllib]" ({exc})') from None
+            model, train_args, task = load_run(args.model)
+        else:
+            config = read_config(args.model)
+            model = load_model(args.model, device="cpu")
+            train_args = Args(**{k: v for k, v in config.items() if k in Args.__dataclass_fields__})
+            task = (config.get("scenario_overrides", {"dt": train_args.dt}), env_options(config))
     except (CheckpointError, UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
