@@ -398,12 +398,13 @@ def evaluate_model(
     return run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline="c1")
 
 
-class _Terminated(Exception):
-    """SIGTERM during training: saved like Ctrl-C."""
+class Terminated(Exception):
+    """SIGTERM during training: saved like Ctrl-C (``train.rllib_ppo`` handles it the same way)."""
 
 
-def _on_sigterm(signum, frame):
-    raise _Terminated
+def on_sigterm(signum, frame):
+    """The SIGTERM handler of a training run: raise :class:`Terminated` where the run is."""
+    raise Terminated
 
 
 def train(a: Args) -> int:
@@ -424,7 +425,7 @@ def train(a: Args) -> int:
     start = model.num_timesteps
     remaining = a.total_timesteps - start
     t0 = time.perf_counter()
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         if remaining > 0:
             model.learn(
@@ -434,11 +435,11 @@ def train(a: Args) -> int:
                 progress_bar=a.progress_bar,
                 tb_log_name="ppo",
             )
-    except (KeyboardInterrupt, _Terminated) as exc:
+    except (KeyboardInterrupt, Terminated) as exc:
         save_atomic(model, ckpt)
-        name = "terminated" if isinstance(exc, _Terminated) else "interrupted"
+        name = "terminated" if isinstance(exc, Terminated) else "interrupted"
         print(f"{name} at {model.num_timesteps} steps; saved {ckpt} (continue with --resume)", file=sys.stderr)
-        return 143 if isinstance(exc, _Terminated) else 130
+        return 143 if isinstance(exc, Terminated) else 130
     except Exception:
         if model.num_timesteps > start:  # keep what was learnt before the error
             save_atomic(model, ckpt)

@@ -44,6 +44,7 @@ from vs_formation_env.task import EnvOptions
 
 from .policy import CONFIG_NAME
 from .residual_ppo import Args as SB3Args
+from .residual_ppo import Terminated, on_sigterm
 
 #: train.residual_ppo's defaults: the task flags of both trainers default to the same task
 SB3_TASK = SB3Args()
@@ -473,14 +474,6 @@ def save_checkpoint(algo, a: Args, agent_steps: int, env_steps: int) -> str:
     return final
 
 
-class _Terminated(Exception):
-    """SIGTERM during training: saved like Ctrl-C."""
-
-
-def _on_sigterm(signum, frame):
-    raise _Terminated
-
-
 def train(a: Args) -> int:
     check_args(a)
     check_out(a)
@@ -507,7 +500,7 @@ def train(a: Args) -> int:
 
     _start_ray(a)
     algo = None
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         register_env(ENV_NAME, make_env)
         config = build_config(a, resume_seed(a, int(done0.get("agent_steps", 0))))
@@ -530,11 +523,11 @@ def train(a: Args) -> int:
                 if algo.iteration % a.checkpoint_freq == 0:
                     save_checkpoint(algo, a, agent, env)
                     saved_at = algo.iteration
-        except (KeyboardInterrupt, _Terminated) as exc:
+        except (KeyboardInterrupt, Terminated) as exc:
             path = save_checkpoint(algo, a, agent, env) if algo.iteration > saved_at else last_checkpoint(a.out)
-            name = "terminated" if isinstance(exc, _Terminated) else "interrupted"
+            name = "terminated" if isinstance(exc, Terminated) else "interrupted"
             print(f"{name} at {agent} agent-steps; checkpoint {path} (continue with --resume)", file=sys.stderr)
-            return 143 if isinstance(exc, _Terminated) else 130
+            return 143 if isinstance(exc, Terminated) else 130
         except Exception:
             if algo.iteration > saved_at:  # keep what was learnt before the error
                 path = save_checkpoint(algo, a, agent, env)

@@ -22,6 +22,7 @@ from .record import (
     R_XI_TH,
     R_XI_X,
 )
+from .render import DrawsFrames
 from .scenarios import get_scenario_source
 from .task import EnvOptions, FormationCore, split_overrides, team_info
 
@@ -34,7 +35,7 @@ RESET_OPTIONS = ("poses",)
 _INFO_COLUMNS = [R_GAMMA_OBS, R_GAMMA_ROB, R_E, R_CLEAR_OBS, R_CLEAR_ROB]
 
 
-class FormationParallelEnv(ParallelEnv):
+class FormationParallelEnv(DrawsFrames, ParallelEnv):
     """Virtual-structure formation control among round obstacles (Chen et al. 2020).
 
     ## Description
@@ -130,7 +131,6 @@ class FormationParallelEnv(ParallelEnv):
         self._state_space = spaces.Box(
             np.append(-np.tile(per, n), np.float32(0.0)), np.append(np.tile(per, n), np.float32(1.0)), dtype=np.float32
         )
-        self._renderer = None
         self._done = True
 
     @property
@@ -254,22 +254,10 @@ class FormationParallelEnv(ParallelEnv):
 
             gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        from .render import Renderer
-
-        if self._renderer is None:
-            self._renderer = Renderer(self.render_mode)
-        return self._renderer.draw(self.core.sim, self.core.c1.reference, 0)
+        return self.frames((0,))[0]
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict:
-        """Pickle everything but the renderer (a matplotlib figure); a copy draws with its own."""
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+        self.close_renderer()
 
     @property
     def state_space(self) -> spaces.Box:

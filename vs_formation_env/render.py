@@ -124,6 +124,30 @@ class Renderer:
         self.plt.close(self.fig)
 
 
+class DrawsFrames:
+    """What every face that renders shares: a :class:`Renderer` made on the first frame (so that
+    matplotlib loads only then), closed by :meth:`close_renderer`, and left out of pickles (a copy
+    draws with its own). The face sets ``render_mode`` and holds ``core`` (a ``FormationCore``)."""
+
+    _renderer = None
+
+    def frames(self, envs) -> list:
+        """Frames of the envs ``envs`` of the core's simulator."""
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode)
+        return [self._renderer.draw(self.core.sim, self.core.c1.reference, b) for b in envs]
+
+    def close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_renderer", None)
+        return state
+
+
 def save_animation(frames, path: str, fps: int = 20) -> None:
     """Write rgb frames to a GIF or MP4 (by extension), via a temporary file and a rename."""
     import os

@@ -30,11 +30,12 @@ except ImportError as exc:  # pragma: no cover - exercised only without the trai
 
 from .config import check_choice, check_int
 from .metrics import EpisodeMetrics
+from .render import DrawsFrames
 from .scenarios import get_scenario_source
 from .task import EnvOptions, FormationCore, split_overrides
 
 
-class FormationVecEnv(VecEnv):
+class FormationVecEnv(DrawsFrames, VecEnv):
     """B formation envs as an SB3 VecEnv.
 
     :param scenario: as for ``parallel_env`` (a name, a TOML file, ``random_<level>_<split>``, ...).
@@ -70,7 +71,6 @@ class FormationVecEnv(VecEnv):
         self.render_mode = render_mode  # read by VecEnv.__init__ through get_attr
         super().__init__(slots, obs_space, act_space)
         self.render_envs = tuple(check_int("render_envs", b, low=0, high=self.n_formations - 1) for b in render_envs)
-        self._renderer = None
         self.metrics = EpisodeMetrics(self.n_formations, self.n_robots)
         self._actions: np.ndarray | None = None
         self._started = False
@@ -132,25 +132,12 @@ class FormationVecEnv(VecEnv):
         return obs, self._to_slots(rewards), dones, infos  # float64: returns equal the env's exactly
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.close_renderer()
 
     def get_images(self) -> list[np.ndarray]:
         """Frames of the formations ``render_envs`` (``render_mode="rgb_array"``); SB3's ``render``
         tiles them."""
-        if self.render_mode is None:
-            return []
-        from .render import Renderer
-
-        if self._renderer is None:
-            self._renderer = Renderer(self.render_mode)
-        return [self._renderer.draw(self.core.sim, self.core.c1.reference, b) for b in self.render_envs]
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+        return [] if self.render_mode is None else self.frames(self.render_envs)
 
     def baseline_actions(self) -> np.ndarray:
         """C1's actions for the current state, in the normalised action space of the slots."""

@@ -35,13 +35,14 @@ from gymnasium.vector.utils import batch_space
 
 from .config import check_choice, check_int
 from .metrics import METRIC_NAMES, EpisodeMetrics
+from .render import DrawsFrames
 from .scenarios import get_scenario_source
 from .task import EnvOptions, FormationCore, split_overrides
 
 _MODES = {m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}
 
 
-class FormationVectorEnv(gymnasium.vector.VectorEnv):
+class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
     """``num_envs`` centralised formation envs in one batched simulator (see the module docstring).
 
     :param num_envs: B, the number of sub-envs.
@@ -93,7 +94,6 @@ class FormationVectorEnv(gymnasium.vector.VectorEnv):
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._mask = np.ones(num_envs, dtype=np.bool_)  # the `_key` masks: every sub-env has every entry
         self._mask.flags.writeable = False
-        self._renderer = None
         self._started = False
 
     # -- helpers ----------------------------------------------------------------------------
@@ -195,18 +195,7 @@ class FormationVectorEnv(gymnasium.vector.VectorEnv):
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        from .render import Renderer
-
-        if self._renderer is None:
-            self._renderer = Renderer(self.render_mode)
-        return tuple(self._renderer.draw(self.core.sim, self.core.c1.reference, b) for b in self.render_envs)
+        return tuple(self.frames(self.render_envs))
 
     def close_extras(self, **kwargs) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+        self.close_renderer()
