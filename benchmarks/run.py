@@ -245,6 +245,7 @@ def scaling_plot(rows: list[dict], path: pathlib.Path) -> None:
     ref = [r["us_per_env_step"] for r in rows if r["robots"] == ns[0] and r["obstacles"] == 0][0]
     ax.plot(ns, ref * ns**2 / ns[0] ** 2, "k:", lw=1, label="N$^2$ from N = 2, M = 0")
     ax.set_xscale("log", base=2)
+    ax.set_xticks(ns, [f"{n:g}" for n in ns])
     ax.set_yscale("log")
     ax.set_xlabel("N robots")
     ax.set_ylabel("closed-loop cost, us per env-step")

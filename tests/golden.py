@@ -54,6 +54,15 @@ def _closed_loop(sim, policy, steps, seed, out, key):
         out[f"{key}/{name}"] = np.stack(vals)[::EVERY]
 
 
+def hard70(out: dict) -> None:
+    """The batch of 70 (recorded through the parallel kernels; under the default threading layer
+    it now runs serially, and ``test_golden`` replays it both ways)."""
+    import vs_formation_env as vfe
+
+    noisy = vfe.random_field_sampler("hard", "train", init_pos_noise=0.05, init_heading_noise=0.1)
+    _closed_loop(vfe.FormationSim(noisy, n_envs=70), vfe.C1Policy(), 400, 5, out, "hard70_c1")
+
+
 def compute() -> dict[str, np.ndarray]:
     import vs_formation_env as vfe
     from vs_formation_env.vector import FormationVecEnv
@@ -64,8 +73,7 @@ def compute() -> dict[str, np.ndarray]:
     _closed_loop(vfe.FormationSim(vfe.get_scenario("paper_set2", k=10.0)), vfe.C1Policy(), 3300, 0, out, "set2_c1")
     medium = [vfe.random_field("medium", s, "test") for s in (1000000, 1000001, 1000002)]
     _closed_loop(vfe.FormationSim(medium), vfe.C1Policy(), 2000, 0, out, "medium3_c1")
-    noisy = vfe.random_field_sampler("hard", "train", init_pos_noise=0.05, init_heading_noise=0.1)
-    _closed_loop(vfe.FormationSim(noisy, n_envs=70), vfe.C1Policy(), 400, 5, out, "hard70_c1")  # parallel kernels
+    hard70(out)
 
     env = vfe.parallel_env("paper_set3_n4", include_c1_action=True, collision_model="body")
     obs, _ = env.reset(seed=0)

@@ -41,3 +41,19 @@ def test_the_guard_notices_a_change(recorded, current):
     moved = current[key].copy()
     moved[-1, 0, 1, 0] += 1e-12
     assert not np.array_equal(moved, recorded[key])
+
+
+@pytest.mark.parametrize("threshold", [64, 2**62], ids=["parallel kernels", "serial kernels"])
+def test_the_batch_of_70_matches_through_either_kernel_variant(recorded, threshold, monkeypatch):
+    import vs_formation_env._jit as jit
+
+    monkeypatch.setattr(jit, "PARALLEL_MIN_BATCH", threshold)
+    out: dict = {}
+    golden.hard70(out)
+    exact = str(recorded["__toolchain__"]) == golden.toolchain()
+    for key, now in out.items():
+        if exact:
+            np.testing.assert_array_equal(now, recorded[key], err_msg=key)
+        else:
+            rows = golden.PREFIX // golden.EVERY
+            np.testing.assert_allclose(now[:rows], recorded[key][:rows], rtol=1e-9, atol=1e-9, err_msg=key)

@@ -91,6 +91,7 @@ print(numba.threading_layer(), forked == parent)
 def test_a_child_forked_after_parallel_kernels_still_runs_them():
     """The default threading layer survives fork (GNU OpenMP, numba's default without TBB, does not)."""
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    env["VFE_PARALLEL_MIN_BATCH"] = "64"  # the default layer runs serially; this test needs the parallel kernels
     done = subprocess.run([sys.executable, "-c", FORK_SCRIPT], capture_output=True, text=True, timeout=240, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
     layer, same = done.stdout.split()

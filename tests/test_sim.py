@@ -1,8 +1,9 @@
+import os
+
 import numpy as np
 import pytest
 
 from vs_formation_env import C1Policy, FormationSim, Obstacle, get_scenario, random_field_sampler
-from vs_formation_env._jit import PARALLEL_MIN_BATCH
 
 from .conftest import single_obstacle_scenario
 
@@ -18,8 +19,11 @@ def run(sim, steps, seed=3):
     return out
 
 
-@pytest.mark.parametrize("batch", [5, pytest.param(PARALLEL_MIN_BATCH + 3, marks=pytest.mark.slow)])
-def test_batch_equals_separate_runs_bit_for_bit(batch):
+@pytest.mark.parametrize("batch", [5, pytest.param(67, marks=pytest.mark.slow)])
+def test_batch_equals_separate_runs_bit_for_bit(batch, monkeypatch):
+    import vs_formation_env._jit as jit
+
+    monkeypatch.setattr(jit, "PARALLEL_MIN_BATCH", 64)  # the batch of 67 runs the parallel kernels
     sampler = random_field_sampler("medium", "train", init_pos_noise=0.05, init_heading_noise=0.1)
     together = run(FormationSim(sampler, n_envs=batch), 150)
     for b in (0, batch // 2, batch - 1):
@@ -194,3 +198,20 @@ def test_records_are_recycled_only_when_nobody_holds_them():
         sim.step(a)
     np.testing.assert_array_equal(kept.robot, kept_again)
     assert snap_rec.shape == kept.robot.shape
+
+
+def test_the_parallel_threshold_follows_the_threading_layer():
+    import subprocess
+    import sys
+
+    def threshold(**env):
+        code = "import vs_formation_env._jit as j; print(j.PARALLEL_MIN_BATCH)"
+        base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_THREADING_LAYER", "VFE_PARALLEL_MIN_BATCH")}
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**base, **env})
+        return done.stdout.strip() or done.stderr.strip().splitlines()[-1]
+
+    assert threshold(NUMBA_THREADING_LAYER="workqueue") == "8192"  # its threads start anew at each parallel region
+    assert threshold(NUMBA_THREADING_LAYER="omp") == "64"
+    assert threshold(VFE_PARALLEL_MIN_BATCH="128") == "128"
+    assert threshold(VFE_PARALLEL_MIN_BATCH="0") == str(2**62)
+    assert "VFE_PARALLEL_MIN_BATCH must be an integer >= 0" in threshold(VFE_PARALLEL_MIN_BATCH="many")

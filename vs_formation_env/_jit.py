@@ -19,6 +19,16 @@ a parallel kernel ran under GNU OpenMP dies in its first parallel kernel
 ("fork() called from a process already using GNU OpenMP") while a
 ``multiprocessing.Pool`` waits on it for ever. ``forksafe`` picks TBB if it is
 installed, else the ``workqueue`` layer, which survives fork.
+
+Serial or parallel: the ``workqueue`` layer starts its threads at every parallel
+region, which costs more than it saves at small and medium batches. On a 2-core
+machine, in paired blocks of the closed loop (simulator + C1), parallel over serial
+was 0.73x at B = 2048, 0.97x at B = 4096 and 1.4x at B = 8192. So under
+``workqueue`` the parallel variants run from B = 8192; under a layer that keeps its
+threads (TBB, or ``NUMBA_THREADING_LAYER=omp`` for processes that never fork) from
+B = 64. The environment variable ``VFE_PARALLEL_MIN_BATCH`` sets the threshold
+(0: never parallel). The two variants give the same results bit for bit, so the
+choice changes speed only.
 """
 
 from __future__ import annotations
@@ -55,8 +65,45 @@ def jit_parallel(fn):
     return serial
 
 
-#: Batches at least this large use the parallel variant of a kernel.
-PARALLEL_MIN_BATCH = 64
+def _parallel_pays() -> bool:
+    """Whether the threading layer in force keeps its threads between parallel regions."""
+    layer = str(numba.config.THREADING_LAYER).lower()
+    if layer in ("omp", "tbb"):
+        return True
+    if layer == "workqueue":
+        return False
+    try:  # forksafe, safe, threadsafe, default: TBB first when it loads
+        from numba.np.ufunc import tbbpool  # noqa: F401
+    except ImportError:
+        return layer in ("default", "threadsafe") and _omp_loads()
+    return True
+
+
+def _omp_loads() -> bool:
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _min_batch() -> int:
+    text = os.environ.get("VFE_PARALLEL_MIN_BATCH")
+    if text is None:
+        return 64 if _parallel_pays() else 8192
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"VFE_PARALLEL_MIN_BATCH must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise ValueError(f"VFE_PARALLEL_MIN_BATCH must be an integer >= 0, got {text!r}")
+    return NEVER if value == 0 else value
+
+
+NEVER = 2**62
+#: Batches at least this large use the parallel variant of a kernel (see the module docstring):
+#: 64 under TBB or OpenMP, 8192 under ``workqueue``; ``VFE_PARALLEL_MIN_BATCH`` overrides it.
+PARALLEL_MIN_BATCH = _min_batch()
 
 
 def pick(kernel, batch: int):
