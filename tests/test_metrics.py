@@ -123,3 +123,17 @@ def test_a_robot_that_escapes_within_the_window_is_not_trapped():
 
     (m,), _ = rollout(FormationSim(sc), PinnedThenFree(), seed=None)
     assert m["trapped_time"] == 0.0 and m["trapped_robots"] == 0
+
+
+def test_a_metric_that_overflowed_is_none_not_inf():
+    import vs_formation_env as vfe
+
+    sim = vfe.FormationSim(vfe.get_scenario("paper_set1"))
+    rec = sim.reset(seed=0)
+    m = vfe.EpisodeMetrics(1, 3)
+    m.reset(record=rec)
+    m.update(sim.step(np.zeros((1, 3, 2))), sim.dt)
+    m._sum["f_int"][0] = np.inf  # what an overflow of the integral would leave
+    out = m.summary(0)
+    assert out["f_obj_integral"] is None and out["f_obj_mean"] is None
+    assert out["duration"] == pytest.approx(0.01)

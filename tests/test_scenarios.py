@@ -103,3 +103,13 @@ def test_scenario_files_are_regular_small_files_and_errors_name_them(tmp_path):
     bad.write_text('offsets = [[0, 0]]\ndt = 5\n[path]\nkind = "line"\nstart = [0, 0]\nend = [1, 0]\n')
     with pytest.raises(ValueError, match=r"scenario file '.*bad.toml': dt must be a finite number in \[1e-05, 1.0\]"):
         load_toml(bad)
+
+
+def test_scenario_names_are_case_insensitive_file_names_are_not():
+    from vs_formation_env.scenarios import get_scenario_source
+
+    assert get_scenario("Paper_Set1").name == "paper_set1"
+    assert get_scenario("RANDOM_easy_TEST_1000003").meta["seed"] == 1000003
+    assert callable(get_scenario_source("Random_Medium_Train"))
+    with pytest.raises(ValueError, match="cannot be read"):
+        get_scenario("Missing_File.toml")

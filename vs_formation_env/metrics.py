@@ -40,7 +40,8 @@ stopped place-holder outside every detection region is not trapped; when it is
 still far at the end it is *unconverged* (for example a pure sideways offset,
 which a unicycle cannot close at zero reference speed).
 
-Clearances are ``None`` when there is nothing to be clear of. With the paper's
+Clearances are ``None`` when there is nothing to be clear of, and any value that is
+not finite (an overflow) is ``None`` too, so results files never hold NaN or inf. With the paper's
 point-robot model, ``min_clearance`` > 0 can still mean that a 0.175 m body
 overlaps an obstacle: ``min_body_clearance`` says so.
 """
@@ -227,7 +228,7 @@ class EpisodeMetrics:
         reached = bool(not np.isnan(comp))
         trapped = self._trapped[b]
         far_at_end = self._far_for[b] >= self.settle_window - 1e-9
-        return {
+        out = {
             "f_obj_integral": float(self._sum["f_int"][b]),
             "f_obj_max": finite(self._f_max[b]),
             "f_obj_mean": float(self._sum["f_int"][b] / duration) if duration > 0 else None,
@@ -249,3 +250,5 @@ class EpisodeMetrics:
             "control_effort": float(self._sum["effort"][b]),
             "duration": duration,
         }
+        # a value that overflowed is reported as None (null in JSON), like an undefined one
+        return {k: finite(v) if isinstance(v, float) else v for k, v in out.items()}

@@ -331,8 +331,18 @@ def _unknown(name: str) -> ValueError:
     return ValueError(f"unknown scenario {name!r}{hint}; known: {', '.join(known_names())}")
 
 
+def _canonical(name):
+    """A scenario name in any case (``Paper_Set1``) as the registered one; files keep their case."""
+    if isinstance(name, str) and not name.endswith(".toml") and name != name.lower():
+        low = name.lower()
+        if low in SCENARIOS or low.startswith("random_"):
+            return low
+    return name
+
+
 def get_scenario(name: str | Scenario, **overrides) -> Scenario:
-    """A scenario by registered name, TOML file path, or ``random_<level>_<split>_<seed>``."""
+    """A scenario by registered name (in any case), TOML file path, or ``random_<level>_<split>_<seed>``."""
+    name = _canonical(name)
     if isinstance(name, Scenario):
         return name.replace(**overrides) if overrides else name
     if not isinstance(name, str):
@@ -354,6 +364,7 @@ def get_scenario(name: str | Scenario, **overrides) -> Scenario:
 
 def get_scenario_source(name, **overrides):
     """A :class:`Scenario`, or for ``random_<level>_<split>`` a sampler drawing a new field per reset."""
+    name = _canonical(name)
     parsed = parse_random_name(name)
     if parsed is not None and parsed.seed is None:
         return random_field_sampler(parsed.level, parsed.split, **overrides)
