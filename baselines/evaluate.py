@@ -39,6 +39,7 @@ import argparse
 import csv
 import dataclasses
 import io
+import json
 import math
 import os
 import sys
@@ -547,10 +548,34 @@ def plan(args) -> list[Job]:
     return jobs
 
 
+#: The files a run writes into ``--out`` (besides PNG figures).
+OUTPUT_FILES = frozenset({"results.json", "results.csv", "summary.md", "paper_report.md"})
+
+
+def is_previous_output(path: str) -> bool:
+    """Whether the folder ``path`` holds a run of this harness and nothing else (its files and
+    figures), which a new run may replace whole."""
+    if any(name not in OUTPUT_FILES and not name.endswith(".png") for name in os.listdir(path)):
+        return False
+    try:
+        with open(os.path.join(path, "results.json"), encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and "runs" in data and "version" in data
+
+
 def check_out(path: str) -> None:
-    """``--out`` can be replaced: not a file, and its parent folder can be created and written."""
+    """``--out`` can be replaced: not a file; empty, missing or a previous run's output (it is
+    replaced whole, so a folder of other files is refused, never deleted); and its parent can be
+    created and written."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise UsageError(f"output folder {path!r} is a file")
+    if os.path.isdir(path) and os.listdir(path) and not is_previous_output(path):
+        raise UsageError(
+            f"output folder {path!r} holds files that are not a previous evaluation's; a run replaces its "
+            "--out whole, so choose a new or empty folder"
+        )
     parent = os.path.dirname(os.path.abspath(path))
     try:
         os.makedirs(parent, exist_ok=True)
@@ -642,6 +667,7 @@ def run_and_write(
         judged = judge(runs, trajectories)  # every claim in every run, once
         comps += paper_comparisons(runs, judged)
     table = summary_markdown(rows)
+    check_out(out)  # again: the folder may have filled while the jobs ran
     with replaced_folder(out) as tmp:  # the folder is replaced whole: never old and new files side by side
         write_json(
             os.path.join(tmp, "results.json"),

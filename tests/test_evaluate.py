@@ -239,3 +239,19 @@ def test_two_scenarios_with_one_name_are_refused_not_merged(tmp_path, capsys):
     args = ["--scenario", str(tmp_path / "a.toml"), "--scenario", str(tmp_path / "b.toml"), "--out", str(out)]
     code, _, err = run_cli(args, capsys)
     assert code == 2 and "are both named 'twin'" in err and not out.exists()
+
+
+def test_an_out_folder_of_other_files_is_refused_and_kept(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("not ours")
+    code, _, err = run_cli(["--out", str(out), "--quiet", "--no-figures"], capsys)
+    assert code == 2 and "holds files that are not a previous evaluation's" in err
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
+    # a previous run's folder is ours to replace, even with its figures
+    prev = tmp_path / "prev"
+    assert run_cli(["--out", str(prev), "--quiet"], capsys)[0] == 0
+    assert run_cli(["--out", str(prev), "--quiet", "--no-figures"], capsys)[0] == 0
+    assert not list(prev.glob("*.png"))  # replaced whole: no stale figures
+    (prev / "results.json").write_text("{}")  # a results.json that is not ours
+    assert run_cli(["--out", str(prev), "--quiet", "--no-figures"], capsys)[0] == 2

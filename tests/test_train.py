@@ -1,5 +1,6 @@
 import json
 import os
+import pathlib
 import signal
 import subprocess
 import sys
@@ -14,6 +15,7 @@ from train.policy import LearnedPolicy, load_model
 from vs_formation_env.task import EnvOptions
 from vs_formation_env.vector import FormationVecEnv
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 SMALL = [
     "--n-envs",
     "2",
@@ -336,3 +338,17 @@ def test_the_shipped_model_evaluates_without_training(tmp_path, capsys):
     )
     comps = json.loads((out / "results.json").read_text())["comparisons"]
     assert {c["policy"] for c in comps} == {"c2", "model"} and all(c["n_seeds"] == 2 for c in comps)
+
+
+def test_train_evaluate_takes_a_run_folder_as_the_model(tmp_path, capsys):
+    import shutil
+
+    from train import evaluate as train_evaluate
+
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(ROOT / "models" / "residual_medium.zip", run / "model.zip")
+    shutil.copy(ROOT / "models" / "residual_medium.config.json", run / "config.json")
+    args = ["--model", str(run), "--out", str(tmp_path / "ev"), "--seeds", "1000000", "--no-figures", "--quiet"]
+    assert train_evaluate.main(args) == 0
+    assert (tmp_path / "ev" / "results.json").exists()

@@ -18,7 +18,7 @@ import argparse
 import os
 import sys
 
-from baselines.evaluate import UsageError, parse_seeds
+from baselines.evaluate import UsageError, check_out, parse_seeds
 from vs_formation_env.scenarios import SPLITS, TEST_SEEDS
 
 from .policy import CheckpointError, env_options, load_model, missing_extra, read_config
@@ -44,7 +44,11 @@ def main(argv=None) -> int:
         epilog=__doc__.split("\n\n", 1)[1],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    ap.add_argument("--model", required=True, help="path to model.zip (or a checkpoint), or a train.rllib_ppo run")
+    ap.add_argument(
+        "--model",
+        required=True,
+        help="model.zip or a checkpoint, a train.residual_ppo run folder, or a train.rllib_ppo run",
+    )
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument(
         "--seeds", default=f"{TEST_SEEDS[0]}-{TEST_SEEDS[-1]}", help="e.g. 1000000-1000099 or 2000000-2000019"
@@ -53,11 +57,14 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     args = ap.parse_args(argv)
     try:
+        if os.path.isdir(args.model) and os.path.isfile(os.path.join(args.model, "model.zip")):
+            args.model = os.path.join(args.model, "model.zip")  # a train.residual_ppo run folder
         rllib = os.path.isdir(args.model)  # a train.rllib_ppo run (train/rllib_policy.py)
         if not rllib and not os.path.isfile(args.model):
             raise CheckpointError(f"model file {args.model!r} does not exist")
         seeds = parse_seeds(args.seeds)
         split = split_of(seeds)
+        check_out(args.out)
         if not args.no_figures and (problem := missing_extra(("matplotlib",), "plot", "figures")) is not None:
             raise UsageError(f"{problem} (or pass --no-figures)")
         if not rllib and (problem := missing_extra(("stable_baselines3", "torch"), "train", "an SB3 model")):
