@@ -632,9 +632,7 @@ def _check_matplotlib() -> None:
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        raise UsageError(
-            'figures need matplotlib: pip install "vs-formation-env[plot]" (or pass --no-figures)'
-        ) from None
+        raise UsageError('figures need matplotlib: pip install -e ".[plot]" (or pass --no-figures)') from None
 
 
 def run_and_write(

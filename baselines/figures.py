@@ -27,9 +27,7 @@ def _plt():
     try:
         import matplotlib
     except ImportError:
-        raise ImportError(
-            'figures need matplotlib: pip install "vs-formation-env[plot]" (or pass --no-figures)'
-        ) from None
+        raise ImportError('figures need matplotlib: pip install -e ".[plot]" (or pass --no-figures)') from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -208,10 +206,11 @@ def write_all(trajectories: dict, out: str, bodies: bool = True) -> list[str]:
             error_figure(traj, title, e, column=q)
             written += [p, e]
             cell = (scenario, *setting, *per_seed)
-            by_cell.setdefault(cell, (seed, []))[1].append((f"{policy} ({law})", traj["t"][:, q], traj["f_obj"][:, q]))
-    for cell, (seed, curves) in by_cell.items():
+            curve = (f"{policy} ({law})", traj["t"][:, q], traj["f_obj"][:, q])
+            by_cell.setdefault(cell, (seed, dt, perturb, []))[3].append(curve)
+    for cell, (seed, dt, perturb, curves) in by_cell.items():
         p = os.path.join(out, f"fobj_{_slug(*cell)}.png")
-        note = ", ".join(c for c in cell[1:] if not c.startswith("seed"))
-        fobj_figure(curves, f"{cell[0]}: F_obj, seed {seed}" + (f" ({note})" if note else ""), p)
+        noise = f", start noise {perturb:g}" if perturb else ""
+        fobj_figure(curves, f"{cell[0]}: F_obj, seed {seed}, dt = {dt:g} s{noise}", p)
         written.append(p)
     return written

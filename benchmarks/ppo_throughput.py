@@ -63,10 +63,18 @@ def main(argv=None) -> None:
     ap.add_argument("--slots", type=int, default=96)
     ap.add_argument("--rollouts", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--torch-threads", type=int, default=1, help="torch threads on both sides (default 1, as training)")
     args = ap.parse_args(argv)
+    import importlib.util
+
     import torch
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.torch_threads)
+    missing = [m for m in ("supersuit", "mpe2") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(f"vs_formation_env VecEnv + PPO: {rate(ours, args.slots, args.rollouts):.0f} agent-steps/s")
+        print(f'{" and ".join(missing)} not installed: pip install -e ".[bench]" for the comparison')
+        return
     mine, peer = [], []
     for _ in range(args.repeats):
         mine.append(rate(ours, args.slots, args.rollouts))

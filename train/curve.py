@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import importlib.util
 import json
 import os
 import sys
@@ -35,10 +36,19 @@ def mean_of(data: dict, policy: str, key: str) -> float:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m train.curve", description=__doc__.splitlines()[0])
     ap.add_argument("run", help="a train.residual_ppo output folder")
     ap.add_argument("--out", help="PNG path (default RUN/learning_curve.png)")
     args = ap.parse_args(argv)
+    if not os.path.isdir(args.run):
+        print(f"error: run folder {args.run!r} does not exist", file=sys.stderr)
+        return 2
+    if args.out is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
+        print(f"error: --out {args.out!r}: its folder does not exist", file=sys.stderr)
+        return 2
+    if importlib.util.find_spec("matplotlib") is None:
+        print('error: the curve needs matplotlib: pip install -e ".[plot]"', file=sys.stderr)
+        return 2
     pts = points(args.run)
     if not pts:
         print(

@@ -16,6 +16,19 @@ class CheckpointError(Exception):
     """A model or checkpoint file that is missing or cannot be read."""
 
 
+def check_training_scenario(name) -> None:
+    """Training never sees the seeds evaluation reports on: a ``random_<level>_test`` or ``_val``
+    suite or field is refused (train on ``random_<level>_train``)."""
+    from vs_formation_env.scenarios import parse_random_name
+
+    parsed = parse_random_name(name.lower() if isinstance(name, str) else name)
+    if parsed is not None and parsed.split != "train":
+        raise ValueError(
+            f"--scenario {name!r} is of the {parsed.split} split, which evaluation reports on; "
+            f"train on random_{parsed.level}_train"
+        )
+
+
 def missing_extra(modules: tuple[str, ...], extra: str, what: str) -> str | None:
     """The one-line error for a CLI whose optional ``modules`` are not all installed, else None."""
     import importlib.util
@@ -23,7 +36,8 @@ def missing_extra(modules: tuple[str, ...], extra: str, what: str) -> str | None
     missing = [m for m in modules if importlib.util.find_spec(m) is None]
     if not missing:
         return None
-    return f'{what} needs {", ".join(missing)}: pip install "vs-formation-env[{extra}]"'
+    first = "pip install torch==2.13.0 (the CPU build; see the README) && " if "torch" in missing else ""
+    return f'{what} needs {", ".join(missing)}: {first}pip install -e ".[{extra}]"'
 
 
 def load_model(path: str, env=None, **kwargs):

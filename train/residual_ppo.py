@@ -37,7 +37,7 @@ from vs_formation_env.io import atomic_path, write_json
 from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS
 from vs_formation_env.task import EnvOptions
 
-from .policy import CONFIG_NAME, CheckpointError, load_model, missing_extra
+from .policy import CONFIG_NAME, CheckpointError, check_training_scenario, load_model, missing_extra
 
 
 @dataclass
@@ -203,6 +203,7 @@ def check_args(a: Args) -> None:
         raise ValueError(f"--net-arch must be one or more layer sizes >= 1, got {a.net_arch!r}")
     if a.eval_seeds > len(VALIDATION_SEEDS):
         raise ValueError(f"--eval-seeds must be at most {len(VALIDATION_SEEDS)}, got {a.eval_seeds}")
+    check_training_scenario(a.scenario)
     task_of(a)  # the task's own validation: residual scale and the other env options
 
 
@@ -460,7 +461,7 @@ def train(a: Args) -> int:
     if a.eval_freq:
         figures = importlib.util.find_spec("matplotlib") is not None  # the train extra does not need plot's
         if not figures:
-            print('note: no figures in eval_final/ (pip install "vs-formation-env[plot]" for them)', file=sys.stderr)
+            print('note: no figures in eval_final/ (pip install -e ".[plot]" for them)', file=sys.stderr)
         final = os.path.join(a.out, "eval_final")
         runs = evaluate_model(model, a, final, seeds=list(TEST_SEEDS), figures=figures, quiet=False)
     write_json(

@@ -42,7 +42,7 @@ import numpy as np
 from vs_formation_env.io import write_json
 from vs_formation_env.task import EnvOptions
 
-from .policy import CONFIG_NAME
+from .policy import CONFIG_NAME, check_training_scenario
 from .residual_ppo import Args as SB3Args
 from .residual_ppo import Terminated, on_sigterm
 
@@ -189,6 +189,7 @@ _ADDRESS = re.compile(r"^(auto|local|(ray://)?[A-Za-z0-9_.\-]+:\d{1,5})$")
 
 def check_args(a: Args) -> None:
     """Every flag in its range (a ValueError naming the flag and what is allowed), before Ray starts."""
+    check_training_scenario(a.scenario)
     for name in ("total_timesteps", "num_envs_per_runner", "train_batch_size", "minibatch_size", "num_epochs"):
         _check_int(name, getattr(a, name), 1)
     for name in ("checkpoint_freq", "torch_threads", "decision_period"):

@@ -8,6 +8,7 @@ python -m vs_formation_env --scenario paper_set2 --gif docs/env.gif --every 40  
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -27,8 +28,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         sc = get_scenario(args.scenario, **({"path_law": args.law} if args.law else {}))
+        if args.seed < 0:
+            raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
         if args.gif is not None:
             _check_animation(args.gif, args.every)
+        elif args.every != ap.get_default("every"):
+            raise ValueError("--every sets the frame stride of --gif; give --gif PATH too")
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -60,11 +65,14 @@ def _check_animation(path: str, every: int) -> None:
         raise ValueError(f"--gif must end in .gif or .mp4, got {path!r}")
     if every < 1:
         raise ValueError(f"--every must be a positive integer, got {every}")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder) or not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"--gif {path!r}: its folder {folder!r} does not exist or is not writable")
     for module in ("matplotlib", "imageio"):
         try:
             __import__(module)
         except ImportError:
-            raise ValueError(f'--gif needs {module}: pip install "vs-formation-env[plot]"') from None
+            raise ValueError(f'--gif needs {module}: pip install -e ".[plot]"') from None
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ def _pyplot(backend: str | None = None):
     try:
         import matplotlib
     except ImportError:
-        raise ImportError('rendering needs matplotlib: pip install "vs-formation-env[plot]"') from None
+        raise ImportError('rendering needs matplotlib: pip install -e ".[plot]"') from None
     if backend is not None:
         matplotlib.use(backend)
     import matplotlib.pyplot as plt
@@ -155,7 +155,7 @@ def save_animation(frames, path: str, fps: int = 20) -> None:
     try:
         import imageio.v2 as imageio
     except ImportError:
-        raise ImportError('writing animations needs imageio: pip install "vs-formation-env[plot]"') from None
+        raise ImportError('writing animations needs imageio: pip install -e ".[plot]"') from None
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".gif", ".mp4"):
         raise ValueError(f"animation path must end in .gif or .mp4, got {path!r}")

@@ -555,7 +555,8 @@ class FormationSim:
         if isinstance(seed, (list, tuple, np.ndarray)) and len(seed) == len(ids) and all(ok(s) for s in seed):
             return [int(s) for s in seed]
         raise ValueError(
-            f"seed must be None, a non-negative integer, or {len(ids)} non-negative integers; got {seed!r}"
+            f"seed must be None, a non-negative integer, or a list of {len(ids)} non-negative integers "
+            f"(one per env reset); got {seed!r}"
         )
 
     def _check_ids(self, env_ids) -> list[int]:

@@ -26,7 +26,7 @@ from gymnasium import spaces
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, VecEnvStepReturn
 except ImportError as exc:  # pragma: no cover - exercised only without the train extra
-    raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install "vs-formation-env[train]"') from exc
+    raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install -e ".[train]"') from exc
 
 from .config import check_choice, check_int
 from .metrics import EpisodeMetrics
