@@ -485,7 +485,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policy", action="append", help=f"repeatable: {', '.join(POLICIES)} or module:callable (default: c1, c2)"
     )
     ap.add_argument("--law", type=law_choice, choices=PATH_LAWS, help="override every scenario's path law")
-    ap.add_argument("--seeds", help="e.g. 0, 0,1,2 or 1000000-1000099 (default: see above)")
+    ap.add_argument("--seeds", help="e.g. 0, 0,1,2 or 1000000-1000099 (default: see the notes below)")
     ap.add_argument(
         "--dt", help="comma-separated control periods to sweep, s, e.g. 0.005,0.01 (default: each scenario's)"
     )

@@ -98,7 +98,9 @@ def soak_batch(n_robots: int, batch: int, steps: int, rng: np.random.Generator) 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robot-steps", type=int, default=10_000_000)
+    ap.add_argument(
+        "--robot-steps", type=int, default=10_000_000, help="at least this many, in whole rounds (default 10 M)"
+    )
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)

@@ -5,9 +5,10 @@ The same metrics, tables, figures and paired comparison against C1 as
 that harness, named ``model``), on the 100 documented test seeds of the level it
 was trained on (``--seeds`` takes ``baselines.evaluate``'s syntax: the test
 seeds 1000000-1000099, or validation seeds 2000000-2000099 for choosing a
-checkpoint). The model's ``config.json`` (written by ``train.residual_ppo``)
-must sit beside it or one folder up: it holds the task the model was trained
-on, which evaluation rebuilds exactly. A ``train.rllib_ppo`` run folder, or one
+checkpoint). The model's ``config.json`` (written by ``train.residual_ppo``), or
+``<name>.config.json`` as for ``models/residual_medium.zip``, must sit beside it
+or one folder up: it holds the task the model was trained on, which evaluation
+rebuilds exactly. A ``train.rllib_ppo`` run folder, or one
 of its checkpoint folders, is evaluated the same way (docs/rllib.md). SB3 models
 are pickles inside zip files: load only files you trust.
 """

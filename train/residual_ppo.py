@@ -47,7 +47,8 @@ class Args:
     scenario: str = "random_medium_train"
     """Training scenario: a name, a TOML file, or ``random_<level>_train`` (a new field per episode)."""
     total_timesteps: int = 3_000_000
-    """Agent-steps in total (one step of one robot is one agent-step)."""
+    """Agent-steps in total (one step of one robot is one agent-step), rounded up to whole rollouts of
+    ``n_steps`` x slots (6,144 agent-steps at the defaults)."""
     n_envs: int = 32
     """Formations simulated in parallel (slots = n_envs x robots)."""
     action_mode: str = "residual"
