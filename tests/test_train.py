@@ -125,9 +125,11 @@ def test_untrained_residual_policy_is_c1_exactly(tmp_path, flags):
 
 
 @pytest.mark.slow
-def test_smoke_training_resume_and_checkpoints(tmp_path):
+def test_smoke_training_resume_and_checkpoints(tmp_path, capsys):
     out = str(tmp_path / "run")
     assert residual_ppo.main(SMALL + ["--total-timesteps", "2400", "--checkpoint-freq", "600", "--out", out]) == 0
+    lines = [x for x in capsys.readouterr().err.splitlines() if x.startswith("step ")]
+    assert len(lines) == 4 and "of 2400 (100%)" in lines[-1] and "agent-steps/s" in lines[-1]  # one per checkpoint
     assert load_model(os.path.join(out, "model.zip")).num_timesteps == 2400
     assert (
         residual_ppo.main(SMALL + ["--total-timesteps", "4800", "--checkpoint-freq", "600", "--out", out, "--resume"])

@@ -318,9 +318,11 @@ def callbacks(a: Args):
             self.last_ckpt = 0
             self.last_eval = 0
             self.frozen = False
+            self.ended, self.f_sum, self.f_n = 0, 0.0, 0  # episodes since the last progress line
 
         def _on_training_start(self) -> None:
             self.last_ckpt = self.last_eval = self.num_timesteps
+            self.t_line, self.steps_line = time.perf_counter(), self.num_timesteps
             self._set_actor_frozen(self.num_timesteps < a.critic_warmup_steps)
 
         def _set_actor_frozen(self, frozen: bool) -> None:
@@ -334,7 +336,10 @@ def callbacks(a: Args):
             for info in self.locals.get("infos", []):
                 m = info.get("formation")
                 if m is not None:
-                    self.logger.record_mean("formation/f_obj_integral", m["f_obj_integral"])
+                    self.ended += 1
+                    if m["f_obj_integral"] is not None:  # None: it overflowed
+                        self.logger.record_mean("formation/f_obj_integral", m["f_obj_integral"])
+                        self.f_sum, self.f_n = self.f_sum + m["f_obj_integral"], self.f_n + 1
                     self.logger.record_mean("formation/collisions", m["collisions"])
                     self.logger.record_mean("formation/completed", float(m["completed"]))
                     self.logger.record_mean("formation/trapped_robots", m["trapped_robots"])
@@ -344,6 +349,7 @@ def callbacks(a: Args):
                 self.last_ckpt = self.num_timesteps
                 save_atomic(self.model, os.path.join(a.out, "checkpoints", f"step_{self.num_timesteps}.zip"))
                 save_atomic(self.model, os.path.join(a.out, "checkpoints", "last.zip"))
+                self._progress_line()
             if a.eval_freq and self.num_timesteps - self.last_eval >= a.eval_freq:
                 self.last_eval = self.num_timesteps
                 evaluate_model(
@@ -355,6 +361,25 @@ def callbacks(a: Args):
                     figures=False,
                 )
             return True
+
+        def _progress_line(self) -> None:
+            """One line per checkpoint on stderr (unless SB3's progress bar is on)."""
+            if a.progress_bar:
+                return
+            now = time.perf_counter()
+            rate = (self.num_timesteps - self.steps_line) / max(now - self.t_line, 1e-9)
+            f = f"{self.f_sum / self.f_n:.4g}" if self.f_n else "-"  # every slot of a formation has its F_obj
+            env = self.training_env
+            per = 1 if env.get_attr("centralised")[0] else env.get_attr("n_robots")[0]
+            pct = 100 * self.num_timesteps / a.total_timesteps
+            print(
+                f"step {self.num_timesteps} of {a.total_timesteps} ({pct:.0f}%): {rate:,.0f} agent-steps/s; "
+                f"{self.ended // per} episodes ended since the last line, their mean F_obj integral {f}",
+                file=sys.stderr,
+                flush=True,
+            )
+            self.t_line, self.steps_line = now, self.num_timesteps
+            self.ended, self.f_sum, self.f_n = 0, 0.0, 0
 
     return FormationLog()
 
