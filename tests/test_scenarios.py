@@ -113,3 +113,10 @@ def test_scenario_names_are_case_insensitive_file_names_are_not():
     assert callable(get_scenario_source("Random_Medium_Train"))
     with pytest.raises(ValueError, match="cannot be read"):
         get_scenario("Missing_File.toml")
+
+
+def test_the_variants_of_a_paper_set_have_names_of_their_own():
+    """Results are keyed by name: set 2 under P1 and under P2 must be two rows of one run."""
+    names = [get_scenario(n).name for n in ("paper_set2", "paper_set2_p1", "paper_set2_p2", "paper_set2_k10")]
+    assert names == ["paper_set2", "paper_set2_p1", "paper_set2_p2", "paper_set2_k10"]
+    assert get_scenario("paper_set2_p2").obstacles == get_scenario("paper_set2").obstacles

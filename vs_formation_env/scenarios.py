@@ -227,8 +227,9 @@ def random_field_sampler(level: str = "medium", split: str = "train", **override
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper_set1": paper_set1,
     "paper_set2": paper_set2,
-    "paper_set2_p1": lambda **kw: paper_set2("P1", **kw),
-    "paper_set2_p2": lambda **kw: paper_set2("P2", **kw),
+    # the two laws of set 2 under names of their own, so that they can be compared in one run
+    "paper_set2_p1": lambda **kw: paper_set2("P1", **{"name": "paper_set2_p1", **kw}),
+    "paper_set2_p2": lambda **kw: paper_set2("P2", **{"name": "paper_set2_p2", **kw}),
     # set 2 under P2 with the path-law gain k = 10 (default 1): the row of the paper-claims report
     "paper_set2_k10": lambda **kw: paper_set2(**{"name": "paper_set2_k10", "k": 10.0, **kw}),
     "paper_set3": paper_set3,
