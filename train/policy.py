@@ -16,6 +16,25 @@ class CheckpointError(Exception):
     """A model or checkpoint file that is missing or cannot be read."""
 
 
+def flag(name: str) -> str:
+    """The command-line flag of an argument field: ``eval_freq`` -> ``--eval-freq``."""
+    return "--" + name.replace("_", "-")
+
+
+def refuse_changed_flags(args, saved: dict, resumable) -> None:
+    """``--resume`` continues the same run: a ValueError listing every flag of the dataclass ``args``
+    that differs from the run's saved ``config.json`` (``saved``), except those in ``resumable``."""
+    import dataclasses
+
+    diff = [
+        f"{flag(k)} {saved[k]!r} -> {v!r}"
+        for k, v in dataclasses.asdict(args).items()
+        if k not in resumable and k in saved and saved[k] != v
+    ]
+    if diff:
+        raise ValueError("--resume continues the same run, but flags differ from its config.json: " + "; ".join(diff))
+
+
 def check_training_scenario(name) -> None:
     """Training never sees the seeds evaluation reports on: a ``random_<level>_test`` or ``_val``
     suite or field is refused (train on ``random_<level>_train``)."""

@@ -37,7 +37,15 @@ from vs_formation_env.io import atomic_path, write_json
 from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS
 from vs_formation_env.task import EnvOptions
 
-from .policy import CONFIG_NAME, CheckpointError, check_training_scenario, load_model, missing_extra
+from .policy import (
+    CONFIG_NAME,
+    CheckpointError,
+    check_training_scenario,
+    flag,
+    load_model,
+    missing_extra,
+    refuse_changed_flags,
+)
 
 
 @dataclass
@@ -165,10 +173,6 @@ RESUMABLE = frozenset(
 )
 
 
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
-
-
 def check_args(a: Args) -> None:
     """Every flag in its range (a ValueError naming the flag and what is allowed), before anything runs."""
     if a.action_mode not in ("residual", "absolute"):
@@ -184,7 +188,7 @@ def check_args(a: Args) -> None:
         "torch_threads",
     ):
         if getattr(a, name) < 1:
-            raise ValueError(f"{_flag(name)} must be >= 1, got {getattr(a, name)}")
+            raise ValueError(f"{flag(name)} must be >= 1, got {getattr(a, name)}")
     if a.eval_freq < 0 or a.critic_warmup_steps < 0:
         raise ValueError("--eval-freq and --critic-warmup-steps must be >= 0")
     ranges = {  # name: (low, high, low open)
@@ -199,7 +203,7 @@ def check_args(a: Args) -> None:
         v = getattr(a, name)
         ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
         if not ok:
-            raise ValueError(f"{_flag(name)} must be a number in {'(' if lo_open else '['}{lo}, {hi}], got {v!r}")
+            raise ValueError(f"{flag(name)} must be a number in {'(' if lo_open else '['}{lo}, {hi}], got {v!r}")
     if not a.net_arch or any(not isinstance(n, int) or n < 1 for n in a.net_arch):
         raise ValueError(f"--net-arch must be one or more layer sizes >= 1, got {a.net_arch!r}")
     if a.eval_seeds > len(VALIDATION_SEEDS):
@@ -219,15 +223,7 @@ def check_out(a: Args) -> None:
             raise ValueError(f"--resume: {a.out!r} holds no run to continue (no config.json and checkpoints/last.zip)")
         with open(config, encoding="utf-8") as fh:
             saved = json.load(fh)
-        diff = [
-            f"{_flag(k)} {saved[k]!r} -> {v!r}"
-            for k, v in dataclasses.asdict(a).items()
-            if k not in RESUMABLE and k in saved and saved[k] != v
-        ]
-        if diff:
-            raise ValueError(
-                "--resume continues the same run, but flags differ from its config.json: " + "; ".join(diff)
-            )
+        refuse_changed_flags(a, saved, RESUMABLE)
     elif os.path.isfile(config) and not a.force:
         raise ValueError(f"--out {a.out!r} already holds a run; pass --resume to continue it or --force to start over")
 

@@ -42,7 +42,7 @@ import numpy as np
 from vs_formation_env.io import write_json
 from vs_formation_env.task import EnvOptions
 
-from .policy import CONFIG_NAME, check_training_scenario
+from .policy import CONFIG_NAME, check_training_scenario, flag, refuse_changed_flags
 from .residual_ppo import Args as SB3Args
 from .residual_ppo import Terminated, on_sigterm
 
@@ -165,22 +165,18 @@ def build_parser(suppress_defaults: bool = False) -> argparse.ArgumentParser:
         epilog=__doc__.split("\n\n", 1)[1],
     )
     for f in dataclasses.fields(Args):
-        flag = _flag(f.name)
+        option = flag(f.name)
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         kw = {"default": argparse.SUPPRESS if suppress_defaults else default, "help": docs[f.name]}
         if isinstance(default, bool):
-            ap.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
+            ap.add_argument(option, action=argparse.BooleanOptionalAction, **kw)
         elif isinstance(default, list):
-            ap.add_argument(flag, type=int, nargs="+", metavar="N", **kw)
+            ap.add_argument(option, type=int, nargs="+", metavar="N", **kw)
         elif default is None:
-            ap.add_argument(flag, **kw)
+            ap.add_argument(option, **kw)
         else:
-            ap.add_argument(flag, type=type(default), **kw)
+            ap.add_argument(option, type=type(default), **kw)
     return ap
-
-
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
 
 
 #: 'auto', 'local', 'HOST:PORT' or 'ray://HOST:PORT'
@@ -217,7 +213,7 @@ def check_args(a: Args) -> None:
         v = getattr(a, name)
         ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
         if not ok:
-            raise ValueError(f"{_flag(name)} must be a number in {'(' if lo_open else '['}{lo}, {hi}], got {v!r}")
+            raise ValueError(f"{flag(name)} must be a number in {'(' if lo_open else '['}{lo}, {hi}], got {v!r}")
     if not a.net_arch or any(not isinstance(n, int) or not 1 <= n <= 4096 for n in a.net_arch):
         raise ValueError(f"--net-arch must be one or more layer sizes in [1, 4096], got {a.net_arch!r}")
     if a.address is not None and not _ADDRESS.match(a.address):
@@ -231,7 +227,7 @@ def check_args(a: Args) -> None:
 
 def _check_int(name: str, v, low: int) -> None:
     if isinstance(v, bool) or not isinstance(v, int) or v < low:
-        raise ValueError(f"{_flag(name)} must be an integer >= {low}, got {v!r}")
+        raise ValueError(f"{flag(name)} must be an integer >= {low}, got {v!r}")
 
 
 def _check_scenario(a: Args) -> None:
@@ -321,15 +317,7 @@ def check_out(a: Args) -> None:
             saved = json.load(fh)
         if saved.get("trainer") != "rllib":
             raise ValueError(f"--resume: {a.out!r} holds a run of another trainer, not train.rllib_ppo")
-        diff = [
-            f"{_flag(k)} {saved[k]!r} -> {v!r}"
-            for k, v in dataclasses.asdict(a).items()
-            if k not in RESUMABLE and k in saved and saved[k] != v
-        ]
-        if diff:
-            raise ValueError(
-                "--resume continues the same run, but flags differ from its config.json: " + "; ".join(diff)
-            )
+        refuse_changed_flags(a, saved, RESUMABLE)
     elif (os.path.isfile(config) or os.path.isdir(_ckpt_root(a))) and not a.force:
         raise ValueError(f"--out {a.out!r} already holds a run; pass --resume to continue it or --force to start over")
 
