@@ -38,6 +38,12 @@ LAW_FORMS = ("normalised", "literal")
 COLLISION_MODELS = ("paper", "body")
 
 
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of the float array ``a`` is finite. The sum is the cheap test (it is
+    finite when every entry is, unless it overflows); only a non-finite sum looks at each entry."""
+    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
+
+
 def check_number(
     name: str,
     value: Any,

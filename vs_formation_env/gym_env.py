@@ -6,12 +6,11 @@ after ``import vs_formation_env``.
 
 from __future__ import annotations
 
-import math
-
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from .config import all_finite
 from .env import FormationParallelEnv
 
 
@@ -81,7 +80,7 @@ class FormationGymEnv(gymnasium.Env):
         n = len(self.par.possible_agents)
         if a.shape != (2 * n,):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
-        if not math.isfinite(a.sum()) and not np.isfinite(a).all():  # the sum is the cheap test
+        if not all_finite(a):
             raise ValueError("action must be finite (found NaN or inf)")
         _, rewards, term, trunc = self.par.step_array(self.par.core.from_normalised(a.reshape(1, n, 2))[0])
         return self._observation(), float(rewards.sum()), term, trunc, self._info()

@@ -23,7 +23,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import jit, jit_parallel, pick
-from .config import Scenario
+from .config import Scenario, all_finite
 from .dynamics import arc_step, saturate, to_body, wrap_angle, wrap_angles
 from .formation import LAW_CODES, centre_frame, formation_error_term, path_rate, place_holder
 from .paths import ROW, path_eval
@@ -494,7 +494,7 @@ class FormationSim:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.n_envs, self.n_robots, 2):
             raise ValueError(f"actions must have shape (B, N, 2) = {(self.n_envs, self.n_robots, 2)}, got {a.shape}")
-        if not math.isfinite(a.sum()) and not np.isfinite(a).all():  # the sum is the cheap test
+        if not all_finite(a):
             raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         mask = self._everyone
         if active is not None:
