@@ -13,11 +13,11 @@ from __future__ import annotations
 import argparse
 import time
 
+import batched_closed_loop
 import numpy as np
 import peers
 
 import vs_formation_env as vfe
-from vs_formation_env.config import Obstacle
 
 
 def block_rate(env, actions, steps: int) -> float:
@@ -29,33 +29,45 @@ def block_rate(env, actions, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def ours_block(steps: int):
+    """A timed-block callable of one ParallelEnv on the benchmark task, compiled and warmed up."""
+    env = vfe.parallel_env(batched_closed_loop.scenario())
+    acts = {a: np.array([0.2, 0.1], dtype=np.float32) for a in env.possible_agents}
+    env.reset(seed=0)
+    block_rate(env, acts, 50)  # compile
+    return lambda: block_rate(env, acts, steps)
+
+
+def peer_block(steps: int):
+    """The same for mpe2's simple_spread (N = 3, continuous actions).
+
+    :raises ImportError: mpe2 is not installed.
+    """
+    env = peers.simple_spread().parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
+    acts = {a: np.full(5, 0.1, dtype=np.float32) for a in env.possible_agents}
+    env.reset(seed=0)
+    return lambda: block_rate(env, acts, steps)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1000, help="steps per timed block")
     ap.add_argument("--repeats", type=int, default=7, help="pairs of blocks")
     args = ap.parse_args(argv)
-    sc = vfe.get_scenario("paper_set1")
-    sc = sc.replace(obstacles=sc.obstacles + (Obstacle(0.5, -0.3, 0.2, 0.3),))
-    ours = vfe.parallel_env(sc)
-    acts = {a: np.array([0.2, 0.1], dtype=np.float32) for a in ours.possible_agents}
-    ours.reset(seed=0)
-    block_rate(ours, acts, 50)  # compile
+    ours = ours_block(args.steps)
     try:
-        simple_spread = peers.simple_spread()
+        theirs = peer_block(args.steps)
     except ImportError:
-        print(f"vs_formation_env ParallelEnv (N=3, 3 obstacles): {block_rate(ours, acts, args.steps):.0f} env-steps/s")
+        print(f"vs_formation_env ParallelEnv (N=3, 3 obstacles): {ours():.0f} env-steps/s")
         print('mpe2 not installed: pip install -e ".[bench]" for the comparison')
         return
-    peer = simple_spread.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
-    pacts = {a: np.full(5, 0.1, dtype=np.float32) for a in peer.possible_agents}
-    peer.reset(seed=0)
-    mine, theirs = [], []
+    mine, peer = [], []
     for _ in range(args.repeats):
-        mine.append(block_rate(ours, acts, args.steps))
-        theirs.append(block_rate(peer, pacts, args.steps))
-    ratios = np.array(mine) / np.array(theirs)
+        mine.append(ours())
+        peer.append(theirs())
+    ratios = np.array(mine) / np.array(peer)
     print(f"vs_formation_env ParallelEnv (N=3, 3 obstacles): {np.median(mine):.0f} env-steps/s")
-    print(f"mpe2 {simple_spread.__name__.split('.')[-1]} (N=3, continuous): {np.median(theirs):.0f} env-steps/s")
+    print(f"mpe2 {peers.simple_spread().__name__.split('.')[-1]} (N=3, continuous): {np.median(peer):.0f} env-steps/s")
     print(
         f"ratio: {np.median(ratios):.1f}x (median of {args.repeats} paired blocks; "
         f"range {ratios.min():.1f}-{ratios.max():.1f}x)"

@@ -79,21 +79,8 @@ def closed_loop_vs_vmas(batch: int, steps: int, repeats: int) -> dict:
     return paired(lambda: ours.block(steps), lambda: peer.block(max(5, steps // 10)), repeats)
 
 
-def _mpe2_block(steps: int):
-    from peers import simple_spread
-
-    env = simple_spread().parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
-    acts = {a: np.full(5, 0.1, dtype=np.float32) for a in env.possible_agents}
-    env.reset(seed=0)
-    return lambda: env_vs_mpe2.block_rate(env, acts, steps)
-
-
 def parallel_env_vs_mpe2(steps: int, repeats: int) -> dict:
-    env = vfe.parallel_env(closed_loop.scenario())
-    acts = {a: np.array([0.2, 0.1], dtype=np.float32) for a in env.possible_agents}
-    env.reset(seed=0)
-    env_vs_mpe2.block_rate(env, acts, 50)  # compile
-    return paired(lambda: env_vs_mpe2.block_rate(env, acts, steps), _mpe2_block(steps), repeats)
+    return paired(env_vs_mpe2.ours_block(steps), env_vs_mpe2.peer_block(steps), repeats)
 
 
 def _gym_block(env, steps: int) -> Callable[[], float]:
@@ -116,7 +103,7 @@ def gym_env_vs_mpe2(steps: int, repeats: int) -> dict:
     import gymnasium
 
     env = gymnasium.make("vs_formation_env/Formation-v0", scenario=closed_loop.scenario())
-    return paired(_gym_block(env, steps), _mpe2_block(steps), repeats)
+    return paired(_gym_block(env, steps), env_vs_mpe2.peer_block(steps), repeats)
 
 
 def vector_env_vs_sync(batch: int, steps: int, repeats: int) -> dict:
