@@ -103,10 +103,10 @@ def test_the_rule_catches_an_upward_import(tmp_path):
 
 
 def test_readme_observation_table_is_the_layout():
-    """Every row of the README's observation table is a row of ``ObsLayout.table()`` (defaults plus the option)."""
+    """Every row of the README's observation table is a row of ``ObsLayout.table()`` (defaults plus the options)."""
     text = (ROOT / "README.md").read_text()
     section = text.split("## Observation", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"^\| ([\d-]+) \| (\w+) \| (.+?) \| (.+?) \|$", section, re.M)
     readme = {(idx, name) for idx, name, _, _ in rows}
-    layout = {(idx, name) for idx, name, _, _ in ObsLayout(include_c1_action=True).table()}
+    layout = {(idx, name) for idx, name, _, _ in ObsLayout(include_c1_action=True, dynamics=True).table()}
     assert readme == layout, f"README only: {readme - layout}; layout only: {layout - readme}"

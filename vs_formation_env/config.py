@@ -94,46 +94,110 @@ def reject_unknown(where: str, given: Mapping, allowed) -> None:
         raise ValueError(f"{where}: unknown key(s) {unknown}; valid keys: {', '.join(sorted(allowed))}")
 
 
+#: Bounds of positions (offsets, obstacle centres and the workspace) and of obstacle radii, m.
+MAX_COORD = 1e5
+MAX_OFFSET = 1e3
+MAX_RADIUS = 1e4
+#: Bounds of an obstacle's motion (:mod:`.disturbances`): drift and oscillation speed, m/s; period, s.
+MAX_OBSTACLE_SPEED = 100.0
+MIN_PERIOD, MAX_PERIOD = 1e-3, 1e6
+_OBSTACLE_KEYS = ("x", "y", "r", "R", "vx", "vy", "ax", "ay", "period", "phase")
+
+
 @dataclass(frozen=True)
 class Obstacle:
-    """A round static obstacle (eq. 5).
+    """A round obstacle (eq. 5), static unless given a motion.
 
-    :param x: centre x, m.
-    :param y: centre y, m.
+    :param x: centre x at ``t = 0``, m.
+    :param y: centre y at ``t = 0``, m.
     :param r: singular radius ``r`` (Gamma is infinite at ``d = r``), m, > 0.
     :param R: detection radius ``R > r`` (Gamma = 0 beyond it), m.
+    :param vx: drift velocity x, m/s (0: none).
+    :param vy: drift velocity y, m/s.
+    :param ax: oscillation amplitude along x, m (0: none).
+    :param ay: oscillation amplitude along y, m.
+    :param period: oscillation period ``T``, s (required with an amplitude; 0 without).
+    :param phase: oscillation phase ``phi``, rad. The centre at time t is
+        ``(x, y) + (vx, vy) t + (ax, ay) (sin(2 pi t / T + phi) - sin(phi))``.
     """
 
     x: float
     y: float
     r: float
     R: float
+    vx: float = 0.0
+    vy: float = 0.0
+    ax: float = 0.0
+    ay: float = 0.0
+    period: float = 0.0
+    phase: float = 0.0
 
     def __post_init__(self):
+        def put(name, **bounds):
+            object.__setattr__(self, name, check_number(f"obstacle.{name}", getattr(self, name), **bounds))
+
         for name in ("x", "y"):
-            object.__setattr__(
-                self, name, check_number(f"obstacle.{name}", getattr(self, name), low=-MAX_COORD, high=MAX_COORD)
-            )
-        object.__setattr__(self, "r", check_number("obstacle.r", self.r, low=1e-6, high=MAX_RADIUS))
+            put(name, low=-MAX_COORD, high=MAX_COORD)
+        put("r", low=1e-6, high=MAX_RADIUS)
         R = check_number("obstacle.R", self.R, low=1e-6, high=10 * MAX_RADIUS)
         if R <= self.r:
             raise ValueError(f"obstacle.R must be greater than obstacle.r = {self.r}, got {self.R!r}")
         object.__setattr__(self, "R", R)
+        for name in ("vx", "vy"):
+            put(name, low=-MAX_OBSTACLE_SPEED, high=MAX_OBSTACLE_SPEED)
+        for name in ("ax", "ay"):
+            put(name, low=-MAX_OFFSET, high=MAX_OFFSET)
+        put("phase", low=-100.0, high=100.0)
+        put("period", low=0.0, high=MAX_PERIOD)
+        swing = math.hypot(self.ax, self.ay)
+        if swing > 0.0:
+            if self.period < MIN_PERIOD:
+                raise ValueError(
+                    f"obstacle.period must be in [{MIN_PERIOD}, {MAX_PERIOD}] s when the obstacle oscillates "
+                    f"(ax, ay = {self.ax}, {self.ay}), got {self.period!r}"
+                )
+            if swing * self.omega > MAX_OBSTACLE_SPEED:
+                raise ValueError(
+                    f"obstacle.period must be at least {2 * math.pi * swing / MAX_OBSTACLE_SPEED:.3g} s for an "
+                    f"amplitude of {swing:g} m (peak speed at most {MAX_OBSTACLE_SPEED:g} m/s), got {self.period!r}"
+                )
+
+    @property
+    def omega(self) -> float:
+        """Angular frequency ``2 pi / T`` of the oscillation, rad/s (0 without one)."""
+        return 2.0 * math.pi / self.period if self.period > 0.0 and (self.ax or self.ay) else 0.0
+
+    @property
+    def moving(self) -> bool:
+        return bool(self.vx or self.vy or self.omega)
+
+    def motion_row(self) -> tuple:
+        """The row of the simulator's motion table (``M_*`` of :mod:`.record`)."""
+        return (self.x, self.y, self.vx, self.vy, self.ax, self.ay, self.omega, self.phase)
+
+    def to_dict(self) -> dict:
+        """``{x, y, r, R}`` and the motion fields that are not zero."""
+        out = dataclasses.asdict(self)
+        return {k: v for k, v in out.items() if k in ("x", "y", "r", "R") or v != 0.0}
 
     @classmethod
     def from_value(cls, value: Any, where: str = "obstacle") -> Obstacle:
-        """From an Obstacle, a mapping ``{x, y, r, R}`` or a sequence ``(x, y, r, R)``."""
+        """From an Obstacle, a mapping ``{x, y, r, R[, vx, vy, ax, ay, period, phase]}`` or a
+        sequence ``(x, y, r, R)``."""
         if isinstance(value, Obstacle):
             return value
         if isinstance(value, Mapping):
-            reject_unknown(where, value, ("x", "y", "r", "R"))
+            reject_unknown(where, value, _OBSTACLE_KEYS)
             missing = [k for k in ("x", "y", "r", "R") if k not in value]
             if missing:
                 raise ValueError(f"{where}: missing key(s) {missing}")
             return cls(**value)
         if isinstance(value, (list, tuple)) and len(value) == 4:
             return cls(*value)
-        raise ValueError(f"{where} must be (x, y, r, R) or a table with keys x, y, r, R; got {value!r}")
+        raise ValueError(
+            f"{where} must be (x, y, r, R) or a table with keys x, y, r, R (and optionally "
+            f"vx, vy, ax, ay, period, phase); got {value!r}"
+        )
 
 
 #: The range of each numeric :class:`Scenario` field, ``name: (low, high, low excluded)``: physical
@@ -151,11 +215,15 @@ SCENARIO_RANGES = {
     "init_heading_noise": (0.0, 10.0, False),  # rad
     "settle_time": (0.0, 1e6, False),  # s
     "time_limit": (0.0, 1e6, True),  # s
+    "actuation_noise_mul": (0.0, 1.0, False),  # std, relative
+    "actuation_noise_add": (0.0, 1.0, False),  # std, fraction of (v_max, w_max)
+    "sensing_range": (0.0, MAX_COORD, True),  # m
+    "sensing_noise": (0.0, 10.0, False),  # m
 }
-#: Bounds of positions (offsets, obstacle centres and the workspace) and of obstacle radii, m.
-MAX_COORD = 1e5
-MAX_OFFSET = 1e3
-MAX_RADIUS = 1e4
+#: Fields that may be None (no limit).
+_OPTIONAL = ("time_limit", "sensing_range")
+#: Where C1's potential comes from: the true positions, or what the robot senses.
+C1_SENSING = ("truth", "sensed")
 
 
 @dataclass(frozen=True)
@@ -208,6 +276,26 @@ class Scenario:
     time_limit: float | None = None
     #: Drawing bounds ``(xmin, xmax, ymin, ymax)``, m; ``None``: fitted to the path and obstacles.
     workspace: tuple | None = None
+    #: Beyond the paper (``docs/beyond_the_paper.md``); every one is off by default.
+    #: Control periods between a command and its application (a robot applies the command of
+    #: ``actuation_delay`` steps ago, and stands still before the first arrives).
+    actuation_delay: int = 0
+    #: Std of the multiplicative noise on the applied (v, w): ``v (1 + sigma eps)``.
+    actuation_noise_mul: float = 0.0
+    #: Std of the additive noise on the applied (v, w), as a fraction of (v_max, w_max).
+    actuation_noise_add: float = 0.0
+    #: Sensing range, m (``None``: unlimited): obstacles and robots whose edge (centre distance minus
+    #: their singular radius) is farther are masked out of the observation (and of C1's potential
+    #: with ``c1_sensing = "sensed"``).
+    sensing_range: float | None = None
+    #: Std of the Gaussian noise on each sensed position (obstacle or robot centre), m.
+    sensing_noise: float = 0.0
+    #: ``"truth"``: C1's potential uses the true positions; ``"sensed"``: the same range-limited,
+    #: noisy positions the observation holds. F_obj and the path law always use the truth.
+    c1_sensing: str = "truth"
+    #: Robot failures, ``(robot index, time s)`` pairs: from that time on the robot stands still,
+    #: an obstacle for the others; its place-holder stays, and its terms leave V, F and F_obj.
+    failures: tuple = ()
     #: Free-form description for reports.
     description: str = ""
     #: Extra data of a generated scenario (suite, level, seed), for reports.
@@ -228,8 +316,11 @@ class Scenario:
         check_choice("path_law", self.path_law, PATH_LAWS)
         check_choice("law_form", self.law_form, LAW_FORMS)
         check_choice("collision_model", self.collision_model, COLLISION_MODELS)
+        check_choice("c1_sensing", self.c1_sensing, C1_SENSING)
+        set_("actuation_delay", check_int("actuation_delay", self.actuation_delay, low=0, high=MAX_DELAY))
+        set_("failures", _check_failures(self.failures, self.n_robots))
         for name, (low, high, low_open) in SCENARIO_RANGES.items():
-            if name == "time_limit" and self.time_limit is None:
+            if name in _OPTIONAL and getattr(self, name) is None:
                 continue
             set_(name, check_number(name, getattr(self, name), low=low, high=high, low_open=low_open))
         if self.robot_R <= self.robot_r:
@@ -248,6 +339,14 @@ class Scenario:
         set_("meta", dict(self.meta))
 
     # -- derived --------------------------------------------------------------------------
+    @property
+    def beyond_paper(self) -> tuple:
+        """The names of the options beyond the paper that are on (empty: the paper's world)."""
+        on = [name for name in BEYOND_PAPER if name != "c1_sensing" and getattr(self, name) not in (0, 0.0, (), None)]
+        if any(o.moving for o in self.obstacles):
+            on.insert(0, "moving_obstacles")
+        return tuple(on)
+
     @property
     def n_robots(self) -> int:
         return len(self.offsets)
@@ -296,12 +395,46 @@ class Scenario:
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["path"] = dict(self.path.spec) if self.path.spec else None
         out["offsets"] = [list(o) for o in self.offsets]
-        out["obstacles"] = [dataclasses.asdict(o) for o in self.obstacles]
+        out["obstacles"] = [o.to_dict() for o in self.obstacles]
+        out["failures"] = [list(f) for f in self.failures]
+        for name in BEYOND_PAPER:  # the paper's world reads as before
+            if getattr(self, name) == _DEFAULTS[name]:
+                del out[name]
         out["workspace"] = list(self.workspace) if self.workspace is not None else None
         return {k: v for k, v in out.items() if v is not None}
 
 
 FIELD_NAMES = tuple(f.name for f in dataclasses.fields(Scenario))
+#: The scenario fields beyond the paper (besides obstacle motion, a field of each obstacle).
+BEYOND_PAPER = (
+    "actuation_delay",
+    "actuation_noise_mul",
+    "actuation_noise_add",
+    "sensing_range",
+    "sensing_noise",
+    "c1_sensing",
+    "failures",
+)
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
+#: Largest actuation delay, control periods.
+MAX_DELAY = 100
+
+
+def _check_failures(failures, n_robots: int) -> tuple:
+    """``failures`` as a tuple of ``(robot, time)`` with distinct robots in ``[0, N)``, times in [0, 1e6] s."""
+    if not isinstance(failures, (list, tuple)):
+        raise ValueError(f"failures must be a list of (robot index, time) pairs, got {failures!r}")
+    out = []
+    for n, item in enumerate(failures):
+        if not isinstance(item, (list, tuple)) or len(item) != 2:
+            raise ValueError(f"failures[{n}] must be a (robot index, time) pair, got {item!r}")
+        robot = check_int(f"failures[{n}] robot index", item[0], low=0, high=n_robots - 1)
+        time = check_number(f"failures[{n}] time", item[1], low=0.0, high=1e6)
+        out.append((robot, time))
+    robots = [r for r, _ in out]
+    if len(set(robots)) != len(robots):
+        raise ValueError(f"failures must name each robot at most once, got robots {robots}")
+    return tuple(out)
 
 
 def _seq(value, name, length=None):

@@ -170,9 +170,12 @@ class EpisodeMetrics:
         self._f_max[ids] = np.maximum(self._f_max[ids], f)
         err = record.desired_pose[ids, :, :2] - record.pose[ids, :, :2]
         dist2 = (err**2).sum(axis=-1)
+        failed = record.failed[ids]
+        if failed.any():  # a failed robot leaves the formation metrics (it keeps its collisions)
+            dist2 = np.where(failed, 0.0, dist2)
         self._sum["form2"][ids] += dist2.mean(axis=-1)
         self._form_max[ids] = np.maximum(self._form_max[ids], np.sqrt(dist2.max(axis=-1)))
-        self._sum["track2"][ids] += record.tracking_term[ids].mean(axis=-1)
+        self._sum["track2"][ids] += np.where(failed, 0.0, record.tracking_term[ids]).mean(axis=-1)
         self._sum["effort"][ids] += (record.action[ids] ** 2).sum(axis=(-1, -2)) * dt
         self._sum["time"][ids] += dt
         self._sum["count"][ids] += 1
@@ -186,7 +189,7 @@ class EpisodeMetrics:
         far = dist2 > self.formation_tol**2
         self._sum["off"][ids] += far.any(axis=-1) * dt
         self._far_for[ids] = np.where(far, self._far_for[ids] + dt[:, None], 0.0)
-        self._update_trapped(np.sqrt(dist2), record.gamma_obstacles[ids] > 0.0, dt, ids)
+        self._update_trapped(np.sqrt(dist2), (record.gamma_obstacles[ids] > 0.0) & ~failed, dt, ids)
         done = record.at_end[ids] & np.isnan(self._completion[ids])
         comp = self._completion[ids]
         comp[done] = record.t[ids][done]

@@ -18,20 +18,26 @@ import numpy as np
 from numba import prange
 
 from ._jit import jit, jit_parallel, pick
+from .disturbances import STREAM_SENSE_OBSTACLE, STREAM_SENSE_ROBOT, sensed_offset, visible
 from .dynamics import saturate as _clip
 from .dynamics import to_body
 from .potential import gamma_term
 from .record import (
     O_BIG_R,
     O_R,
+    O_VX,
+    O_VY,
     O_X,
     O_Y,
     P_INFLATE,
     P_ROBOT_BIG_R,
     P_ROBOT_R,
     P_S_END,
+    P_SENSE_NOISE,
+    P_SENSE_RANGE,
     P_VMAX,
     P_WMAX,
+    R_FAILED,
     R_VD,
     R_WD,
     R_XI_TH,
@@ -81,12 +87,15 @@ class ObsLayout:
     :param k_robots: the K nearest other robots listed.
     :param include_c1_action: append the scripted C1 action for this robot.
     :param gamma_cap: the cap on the Gamma entries.
+    :param dynamics: append each listed obstacle's velocity and each listed robot's failed flag
+        (for moving obstacles and robot failures, ``docs/beyond_the_paper.md``).
     """
 
     k_obstacles: int = 4
     k_robots: int = 3
     include_c1_action: bool = False
     gamma_cap: float = 10.0
+    dynamics: bool = False
 
     @functools.cached_property
     def slices(self) -> Mapping[str, slice]:
@@ -97,6 +106,8 @@ class ObsLayout:
         ]
         if self.include_c1_action:
             sizes.append(("c1_action", 2))
+        if self.dynamics:
+            sizes += [("obstacle_velocity", 2 * self.k_obstacles), ("robot_failed", self.k_robots)]
         out, at = {}, 0
         for name, n in sizes:
             out[name] = slice(at, at + n)
@@ -141,6 +152,9 @@ class ObsLayout:
         hi[sl["obstacles"].start : sl["robots"].stop] = neighbour_hi
         if self.include_c1_action:
             put("c1_action", -np.array([v_max, w_max]), np.array([v_max, w_max]))
+        if self.dynamics:
+            put("obstacle_velocity", -VEL_FACTOR * v_max, VEL_FACTOR * v_max)
+            put("robot_failed", 0.0, 1.0)
         return lo, hi
 
     def table(self) -> list[tuple]:
@@ -162,6 +176,11 @@ class ObsLayout:
                 "m, m, m, m, -, -",
             ),
             "c1_action": ("the scripted C1 action for this robot (option)", "m/s, rad/s"),
+            "obstacle_velocity": (
+                "each listed obstacle's velocity in the robot frame, 0 for an empty slot (option)",
+                "m/s",
+            ),
+            "robot_failed": ("1 for each listed robot that has failed (option)", "-"),
         }
         rows = []
         for name, sl in self.slices.items():
@@ -194,8 +213,14 @@ def _nearest(points, count, x, y, exclude, k):
 
 
 # indices into ObsLayout.offsets()
-PART_NAMES = tuple(name for name, _ in _FIXED_PARTS) + ("obstacles", "robots", "c1_action")
-(_FORM, _REF, _VD, _VR, _LAST, _PROG, _SDOT, _OBST, _ROB, _C1) = range(len(PART_NAMES))
+PART_NAMES = tuple(name for name, _ in _FIXED_PARTS) + (
+    "obstacles",
+    "robots",
+    "c1_action",
+    "obstacle_velocity",
+    "robot_failed",
+)
+(_FORM, _REF, _VD, _VR, _LAST, _PROG, _SDOT, _OBST, _ROB, _C1, _OVEL, _RFAIL) = range(len(PART_NAMES))
 
 
 @jit
@@ -235,42 +260,51 @@ def _own_terms(o, off, rec, team, params, ref, last_action, b, i, c, s, x, y, th
 
 
 @jit_parallel
-def _obs_kernel(pose, rec, team, params, obst, nobst, ref, last_action, c1_action, off, k_obs, k_rob, gamma_cap, out):
+def _obs_kernel(
+    pose, rec, team, params, obst, nobst, keys, steps, ref, last_action, c1_action, off, k_obs, k_rob, gamma_cap, out
+):
     B, n = pose.shape[0], pose.shape[1]
     for b in prange(B):
         infl = params[b, P_INFLATE]
+        sense_range, sigma = params[b, P_SENSE_RANGE], params[b, P_SENSE_NOISE]
         m_count = nobst[b]
         for i in range(n):
             o = out[b, i]
             x, y, th = pose[b, i, X], pose[b, i, Y], pose[b, i, TH]
             c, s = math.cos(th), math.sin(th)
             _own_terms(o, off, rec, team, params, ref, last_action, b, i, c, s, x, y, th)
-            # K nearest obstacles, then K nearest other robots, by centre distance
-            at = off[_OBST]
+            # K nearest obstacles, then K nearest other robots, by centre distance; what is out of
+            # the sensing range is an empty slot, what is in it is seen with the env's noise
+            at, q = off[_OBST], 0
             for m in _nearest(obst[b], m_count, x, y, -1, k_obs):
-                if m >= 0:
-                    _neighbour(
-                        o,
-                        at,
-                        c,
-                        s,
-                        obst[b, m, O_X] - x,
-                        obst[b, m, O_Y] - y,
-                        obst[b, m, O_R] + infl,
-                        obst[b, m, O_BIG_R] + infl,
-                        gamma_cap,
-                    )
+                ox, oy = obst[b, m, O_X] - x, obst[b, m, O_Y] - y
+                seen = m >= 0 and visible(math.sqrt(ox * ox + oy * oy), obst[b, m, O_R], sense_range)
+                if seen:
+                    ex, ey = sensed_offset(keys[b], steps[b], i, m, STREAM_SENSE_OBSTACLE, sigma)
+                    r, R = obst[b, m, O_R] + infl, obst[b, m, O_BIG_R] + infl
+                    _neighbour(o, at, c, s, ox + ex, oy + ey, r, R, gamma_cap)
                 else:
                     o[at : at + NEIGHBOUR_SIZE] = 0.0
+                if off[_OVEL] >= 0:
+                    vx, vy = to_body(c, s, obst[b, m, O_VX], obst[b, m, O_VY]) if seen else (0.0, 0.0)
+                    o[off[_OVEL] + 2 * q] = _clip(vx, VEL_FACTOR * params[b, P_VMAX])
+                    o[off[_OVEL] + 2 * q + 1] = _clip(vy, VEL_FACTOR * params[b, P_VMAX])
                 at += NEIGHBOUR_SIZE
+                q += 1
             rr, rR = params[b, P_ROBOT_R] + infl, params[b, P_ROBOT_BIG_R] + infl
-            at = off[_ROB]
+            at, q = off[_ROB], 0
             for j in _nearest(pose[b], n, x, y, i, k_rob):
-                if j >= 0:
-                    _neighbour(o, at, c, s, pose[b, j, X] - x, pose[b, j, Y] - y, rr, rR, gamma_cap)
+                ox, oy = pose[b, j, X] - x, pose[b, j, Y] - y
+                seen = j >= 0 and visible(math.sqrt(ox * ox + oy * oy), params[b, P_ROBOT_R], sense_range)
+                if seen:
+                    ex, ey = sensed_offset(keys[b], steps[b], i, j, STREAM_SENSE_ROBOT, sigma)
+                    _neighbour(o, at, c, s, ox + ex, oy + ey, rr, rR, gamma_cap)
                 else:
                     o[at : at + NEIGHBOUR_SIZE] = 0.0
+                if off[_RFAIL] >= 0:
+                    o[off[_RFAIL] + q] = rec[b, j, R_FAILED] if seen else 0.0
                 at += NEIGHBOUR_SIZE
+                q += 1
             if off[_C1] >= 0:
                 o[off[_C1]] = _clip(c1_action[b, i, 0], params[b, P_VMAX])
                 o[off[_C1] + 1] = _clip(c1_action[b, i, 1], params[b, P_WMAX])
@@ -293,6 +327,8 @@ def build_observations(
         sim.params,
         obst,
         nobst,
+        sim.noise_keys,
+        record.steps,
         reference,
         record.action,
         c1_action,

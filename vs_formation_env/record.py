@@ -10,7 +10,7 @@ array       shape                columns
 =========== ==================== ==========================================================
 params      ``(B, N_PARAMS)``    ``P_*``: one env's numbers (dt, limits, law, radii, ...)
 pose        ``(B, N, 3)``        ``X, Y, TH``: robot pose, m, m, rad
-obstacles   ``(B, M, 4)``        ``O_X, O_Y, O_R, O_BIG_R``: centre, singular and detection radii
+obstacles   ``(B, M, 6)``        ``O_X, O_Y, O_R, O_BIG_R, O_VX, O_VY``: centre, radii, velocity
 robot       ``(B, N, N_ROBOT)``  ``R_*``: per-robot quantities of one state
 team        ``(B, N_TEAM)``      ``T_*``: per-env (team) quantities of one state
 reference   ``(B, N, 5)``        ``REF_*``: C1's reference ``(x_r, y_r, th_r, v_r, w_r)``
@@ -39,13 +39,24 @@ import numpy as np
     P_ROBOT_R,
     P_ROBOT_BIG_R,
     P_S_END,
-) = range(13)
-N_PARAMS = 13
+    P_MOVING,  # 1 when some obstacle moves
+    P_DELAY,  # actuation delay, control periods
+    P_ACT_MUL,  # std of the multiplicative actuation noise
+    P_ACT_ADD,  # std of the additive actuation noise, as a fraction of (v_max, w_max)
+    P_SENSE_RANGE,  # sensing range, m (inf: unlimited)
+    P_SENSE_NOISE,  # std of the sensed positions, m
+    P_C1_SENSED,  # 1 when C1's potential is the sensed one
+    P_FAILURES,  # 1 when some robot is scheduled to fail
+) = range(21)
+N_PARAMS = 21
 
 # ---- pose and obstacle columns ----------------------------------------------------------------
 X, Y, TH = range(3)
-O_X, O_Y, O_R, O_BIG_R = range(4)
-N_OBSTACLE_COLS = 4
+O_X, O_Y, O_R, O_BIG_R, O_VX, O_VY = range(6)  # centre, radii, velocity of the centre
+N_OBSTACLE_COLS = 6
+#: the motion table (the simulator's own): start centre, drift, amplitude, omega, phase
+(M_X, M_Y, M_VX, M_VY, M_AX, M_AY, M_OMEGA, M_PHASE) = range(8)
+N_MOTION_COLS = 8
 
 # ---- robot: per-robot quantities of one state -------------------------------------------------
 (
@@ -67,9 +78,10 @@ N_OBSTACLE_COLS = 4
     R_CLEAR_OBS_BODY,  # min over obstacles of d - r, and d - r - body
     R_CLEAR_ROB,
     R_CLEAR_ROB_BODY,  # min over robots of d - robot_r, and d - 2 body
-    R_COLLIDED,
-) = range(19)  # 1 when in collision under the collision model
-N_ROBOT_COLS = 19
+    R_COLLIDED,  # 1 when in collision under the collision model
+    R_FAILED,  # 1 once the robot has failed (frozen)
+) = range(20)
+N_ROBOT_COLS = 20
 
 # ---- team: per-env quantities of one state ----------------------------------------------------
 (T_S, T_SDOT, T_V, T_F, T_FOBJ, T_X0, T_Y0, T_TH0, T_VX0, T_VY0, T_W0, T_AT_END) = range(12)
@@ -192,6 +204,11 @@ class StepRecord:
     def in_collision(self) -> np.ndarray:
         """True where robot i is in collision now, under the scenario's collision model."""
         return self.robot[:, :, R_COLLIDED] != 0.0
+
+    @property
+    def failed(self) -> np.ndarray:
+        """True where robot i has failed (it stands still from its failure time on)."""
+        return self.robot[:, :, R_FAILED] != 0.0
 
     # per env --------------------------------------------------------------------------
     @property

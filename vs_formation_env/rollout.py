@@ -34,6 +34,7 @@ class Trajectory:
     s: list = field(default_factory=list)
     collided: list = field(default_factory=list)
     trapped: list = field(default_factory=list)
+    failed: list = field(default_factory=list)
 
     def add(self, rec, trapped=None) -> None:
         """Append the step of ``rec``; ``trapped``: the ``(B, N)`` trapped flags of the metrics."""
@@ -42,6 +43,7 @@ class Trajectory:
         if trapped is None:
             trapped = np.zeros(rec.collided.shape, dtype=bool)
         self.trapped.append(trapped[ids].copy())
+        self.failed.append(rec.failed[ids].copy())
         self.t.append(rec.t[ids].copy())
         self.pose.append(rec.pose[ids].copy())
         self.desired_pose.append(rec.desired_pose[ids].copy())

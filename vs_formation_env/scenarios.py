@@ -135,12 +135,37 @@ class Level:
     n_moves: int
     large_fraction: float
     gap: tuple  # range of obstacle-centre distance from the path, m
+    #: share of the obstacles that swing across the path (beyond the paper)
+    moving_fraction: float = 0.0
+    #: scenario fields beyond the paper that the level sets (sensing, actuation)
+    world: tuple = ()
 
+
+#: The world of the ``dynamic`` level: sensing with range and noise, which C1 senses too, and a
+#: slow, noisy actuator.
+DYNAMIC_WORLD = (
+    ("sensing_range", 2.0),
+    ("sensing_noise", 0.02),
+    ("c1_sensing", "sensed"),
+    ("actuation_delay", 2),
+    ("actuation_noise_mul", 0.05),
+)
+#: Swing of a moving obstacle of the random fields: amplitude across the path (m), period (s).
+SWING_AMPLITUDE, SWING_PERIOD = (0.3, 0.8), (6.0, 15.0)
 
 LEVELS = {
     "easy": Level(n_robots=3, n_obstacles=3, n_moves=3, large_fraction=0.0, gap=(0.5, 1.2)),
     "medium": Level(n_robots=3, n_obstacles=6, n_moves=4, large_fraction=0.25, gap=(0.3, 1.0)),
     "hard": Level(n_robots=4, n_obstacles=10, n_moves=5, large_fraction=0.3, gap=(0.0, 0.9)),
+    "dynamic": Level(
+        n_robots=3,
+        n_obstacles=6,
+        n_moves=4,
+        large_fraction=0.25,
+        gap=(0.3, 1.0),
+        moving_fraction=0.5,
+        world=DYNAMIC_WORLD,
+    ),
 }
 
 #: Seeds of the random-field suite: training [0, 1e6), testing [1e6, 2e6), validation [2e6, 3e6); disjoint.
@@ -158,6 +183,9 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> 
     The same ``(level, seed)`` always gives the same scenario; ``seed`` must lie
     in the ``split``'s range (:data:`SPLITS`), so train and test never overlap.
     Obstacles never cover the robots' start or the first two seconds of path.
+    In the ``dynamic`` level a share of the obstacles swing across the path
+    (amplitude :data:`SWING_AMPLITUDE`, period :data:`SWING_PERIOD`, random phase),
+    and the level's :data:`DYNAMIC_WORLD` options are on.
     """
     check_choice("level", level, tuple(LEVELS))
     check_choice("split", split, tuple(SPLITS))
@@ -189,6 +217,8 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> 
         if any(np.hypot(centre[0] - o.x, centre[1] - o.y) < R + o.R for o in obstacles):
             continue
         obstacles.append(Obstacle(float(centre[0]), float(centre[1]), r, R))
+    if lv.moving_fraction > 0.0:  # drawn after the static field, so the other levels draw as before
+        obstacles = [_swinging(o, path, rng) if rng.random() < lv.moving_fraction else o for o in obstacles]
     return Scenario(
         name=f"random_{level}_{split}_{seed}",
         path=path,
@@ -197,6 +227,27 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> 
         path_law="P2",
         description=f"Random field, level {level}, {split} seed {seed}.",
         meta=dict(suite="random", level=level, split=split, seed=seed),
+        **dict(lv.world),
+    )
+
+
+def _swinging(o: Obstacle, path: paths.Path, rng: np.random.Generator) -> Obstacle:
+    """``o`` swinging across the path at its nearest point, with a random amplitude, period and phase."""
+    pts = path.points(400)
+    near = pts[np.argmin(np.hypot(pts[:, 0] - o.x, pts[:, 1] - o.y))]
+    across = np.array([o.x, o.y]) - near
+    norm = float(np.hypot(*across))
+    across = across / norm if norm > 1e-9 else np.array([0.0, 1.0])
+    amp = float(rng.uniform(*SWING_AMPLITUDE))
+    return Obstacle(
+        o.x,
+        o.y,
+        o.r,
+        o.R,
+        ax=float(across[0] * amp),
+        ay=float(across[1] * amp),
+        period=float(rng.uniform(*SWING_PERIOD)),
+        phase=float(rng.uniform(-math.pi, math.pi)),
     )
 
 

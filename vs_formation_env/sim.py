@@ -24,29 +24,58 @@ from numba import prange
 
 from ._jit import jit, jit_parallel, pick
 from .config import Scenario, all_finite
+from .disturbances import (
+    STREAM_ACT_ADD,
+    STREAM_ACT_MUL,
+    STREAM_SENSE_OBSTACLE,
+    STREAM_SENSE_ROBOT,
+    obstacle_state,
+    sensed_offset,
+    stream_pair,
+    visible,
+)
 from .dynamics import arc_step, saturate, to_body, wrap_angle, wrap_angles
 from .formation import LAW_CODES, centre_frame, formation_error_term, path_rate, place_holder
 from .paths import ROW, path_eval
 from .potential import gamma_term, in_singular_region
 from .record import (
+    M_AX,
+    M_AY,
+    M_OMEGA,
+    M_PHASE,
+    M_VX,
+    M_VY,
+    M_X,
+    M_Y,
+    N_MOTION_COLS,
     N_OBSTACLE_COLS,
     N_PARAMS,
     N_ROBOT_COLS,
     N_TEAM_COLS,
     O_BIG_R,
     O_R,
+    O_VX,
+    O_VY,
     O_X,
     O_Y,
+    P_ACT_ADD,
+    P_ACT_MUL,
     P_ALPHA,
     P_BODY,
+    P_C1_SENSED,
+    P_DELAY,
     P_DT,
+    P_FAILURES,
     P_INFLATE,
     P_K,
     P_LAW,
+    P_MOVING,
     P_NORMALISED,
     P_ROBOT_BIG_R,
     P_ROBOT_R,
     P_S_END,
+    P_SENSE_NOISE,
+    P_SENSE_RANGE,
     P_SUBSTEPS,
     P_VMAX,
     P_WMAX,
@@ -57,6 +86,7 @@ from .record import (
     R_COLLIDED,
     R_E,
     R_ETA,
+    R_FAILED,
     R_GAMMA_OBS,
     R_GAMMA_ROB,
     R_GX,
@@ -89,6 +119,61 @@ from .record import (
 
 #: ``s`` within this fraction of ``s_end`` counts as the end of the path.
 S_END_TOL = 1e-12
+#: A robot fails at the first state whose time is within this much of its failure time or after it,
+#: s (the clock sums dt, so 300 steps of 0.01 s end a hair before 3 s).
+FAIL_TOL = 1e-9
+#: The generators of the noise keys are seeded with ``[seed, NOISE_STREAM]``, apart from the one
+#: that draws the scenario and the start poses.
+NOISE_STREAM = 0x5E5E
+
+
+@jit
+def _move_obstacles(b, t, motion, obst, nobst):
+    """Env ``b``'s obstacle table at time ``t`` from its motion table (:mod:`.disturbances`)."""
+    for m in range(nobst[b]):
+        row = motion[b, m]
+        x, y, vx, vy = obstacle_state(
+            row[M_X], row[M_Y], row[M_VX], row[M_VY], row[M_AX], row[M_AY], row[M_OMEGA], row[M_PHASE], t
+        )
+        obst[b, m, O_X], obst[b, m, O_Y], obst[b, m, O_VX], obst[b, m, O_VY] = x, y, vx, vy
+
+
+@jit
+def _sensed_gradient(b, step, pose, obst, nobst, key, p, rec):
+    """C1's view with ``c1_sensing = "sensed"``: ``R_GX, R_GY, R_ETA`` recomputed from the sensed
+    positions (in range, plus the env's noise), the same ones the observation shows."""
+    n = pose.shape[1]
+    infl, rng, sigma = p[P_INFLATE], p[P_SENSE_RANGE], p[P_SENSE_NOISE]
+    rr, rR = p[P_ROBOT_R] + infl, p[P_ROBOT_BIG_R] + infl
+    for i in range(n):
+        xi, yi = pose[b, i, X], pose[b, i, Y]
+        gx_sum, gy_sum, eta = 0.0, 0.0, 0.0
+        for m in range(nobst[b]):
+            dx, dy = xi - obst[b, m, O_X], yi - obst[b, m, O_Y]
+            if not visible(math.sqrt(dx * dx + dy * dy), obst[b, m, O_R], rng):
+                continue
+            ex, ey = sensed_offset(key[b], step, i, m, STREAM_SENSE_OBSTACLE, sigma)
+            dx, dy = dx - ex, dy - ey
+            R_eff = obst[b, m, O_BIG_R] + infl
+            g, gx, gy = gamma_term(dx, dy, obst[b, m, O_R] + infl, R_eff)
+            gx_sum += gx
+            gy_sum += gy
+            if dx * dx + dy * dy <= R_eff * R_eff:
+                eta = 1.0
+        for j in range(n):
+            if j == i:
+                continue
+            dx, dy = xi - pose[b, j, X], yi - pose[b, j, Y]
+            if not visible(math.sqrt(dx * dx + dy * dy), p[P_ROBOT_R], rng):
+                continue
+            ex, ey = sensed_offset(key[b], step, i, j, STREAM_SENSE_ROBOT, sigma)
+            dx, dy = dx - ex, dy - ey
+            g, gx, gy = gamma_term(dx, dy, rr, rR)
+            gx_sum += gx
+            gy_sum += gy
+            if dx * dx + dy * dy <= rR * rR:
+                eta = 1.0
+        rec[b, i, R_GX], rec[b, i, R_GY], rec[b, i, R_ETA] = gx_sum, gy_sum, eta
 
 
 @jit
@@ -180,10 +265,15 @@ def _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, 
 
 
 @jit
-def _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, team):
-    """Fill ``rec[b]`` and ``team[b]`` for the current state of env ``b``."""
+def _evaluate_env(b, t, step, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team):
+    """Fill ``rec[b]`` and ``team[b]`` for the state of env ``b`` at time ``t``, control step ``step``.
+
+    A failed robot (``t >= fail_t[b, i]``) keeps its place-holder, and stays an obstacle for the
+    others, but its own terms leave V (eq. 14), F and F_obj (eq. 39)."""
     p = params[b]
     s = s_arr[b]
+    if p[P_MOVING] != 0.0:
+        _move_obstacles(b, t, motion, obst, nobst)
     x0, y0, xs, ys, xss, yss, xsss, ysss = path_eval(tab[b], nseg[b], s)
     th0, th0_s, th0_ss = centre_frame(xs, ys, xss, yss, xsss, ysss)
     n = pose.shape[1]
@@ -194,10 +284,15 @@ def _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, 
     sum_e = 0.0
     for i in range(n):
         g_obs = _obstacle_terms(b, i, pose, obst, nobst, p, rec)
-        F += g_obs + rec[b, i, R_GAMMA_ROB]
         v_i, e_i = _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, rec)
-        V += v_i
-        sum_e += e_i
+        failed = p[P_FAILURES] != 0.0 and t >= fail_t[b, i] - FAIL_TOL
+        rec[b, i, R_FAILED] = 1.0 if failed else 0.0
+        if not failed:
+            F += g_obs + rec[b, i, R_GAMMA_ROB]
+            V += v_i
+            sum_e += e_i
+    if p[P_C1_SENSED] != 0.0:
+        _sensed_gradient(b, step, pose, obst, nobst, key, p, rec)
     at_end = s >= p[P_S_END]
     team[b, T_AT_END] = 1.0 if at_end else 0.0
     if at_end:
@@ -213,9 +308,39 @@ def _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, 
 
 
 @jit_parallel
-def _evaluate_kernel(ids, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, team):
+def _evaluate_kernel(
+    ids, t_arr, steps, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team
+):
     for q in prange(ids.shape[0]):
-        _evaluate_env(ids[q], pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, team)
+        b = ids[q]
+        _evaluate_env(
+            b, t_arr[b], steps[b], pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team
+        )
+
+
+@jit
+def _actuate(b, t, step, p, fail_t, key, queue, applied):
+    """What env ``b``'s robots apply of the commands in ``applied`` at control step ``step`` (from
+    0), in place: the command of ``actuation_delay`` steps ago (none before the first: standing
+    still), times ``1 + sigma_mul eps``, plus ``sigma_add`` times the limits times ``eps``, clipped
+    to the limits; a failed robot applies nothing."""
+    k = int(p[P_DELAY])
+    vmax, wmax = p[P_VMAX], p[P_WMAX]
+    for i in range(applied.shape[1]):
+        v, w = applied[b, i, 0], applied[b, i, 1]
+        if k > 0:  # a ring of k + 1 commands: write this one, read the one k steps back
+            queue[b, step % (k + 1), i, 0], queue[b, step % (k + 1), i, 1] = v, w
+            back = (step + 1) % (k + 1)
+            v, w = queue[b, back, i, 0], queue[b, back, i, 1]
+        if p[P_ACT_MUL] != 0.0:
+            e1, e2 = stream_pair(key[b], step, i, STREAM_ACT_MUL, 0)
+            v, w = v * (1.0 + p[P_ACT_MUL] * e1), w * (1.0 + p[P_ACT_MUL] * e2)
+        if p[P_ACT_ADD] != 0.0:
+            e1, e2 = stream_pair(key[b], step, i, STREAM_ACT_ADD, 0)
+            v, w = v + p[P_ACT_ADD] * vmax * e1, w + p[P_ACT_ADD] * wmax * e2
+        if p[P_FAILURES] != 0.0 and t >= fail_t[b, i] - FAIL_TOL:
+            v, w = 0.0, 0.0
+        applied[b, i, 0], applied[b, i, 1] = saturate(v, vmax), saturate(w, wmax)
 
 
 @jit_parallel
@@ -231,7 +356,11 @@ def _step_kernel(
     offsets,
     obst,
     nobst,
+    motion,
+    fail_t,
+    key,
     params,
+    queue,
     old_team,
     applied,
     rec,
@@ -249,16 +378,36 @@ def _step_kernel(
         p = params[b]
         nsub = int(p[P_SUBSTEPS])
         h = p[P_DT] / nsub
+        t0, step = t_arr[b], steps[b] + 1
         for i in range(n):
             v = saturate(action[b, i, 0], p[P_VMAX])
             w = saturate(action[b, i, 1], p[P_WMAX])
             applied[b, i, 0] = v
             applied[b, i, 1] = w
             collided[b, i] = False
+        if p[P_DELAY] != 0.0 or p[P_ACT_MUL] != 0.0 or p[P_ACT_ADD] != 0.0 or p[P_FAILURES] != 0.0:
+            _actuate(b, t0, steps[b], p, fail_t, key, queue, applied)
         sdot = old_team[b, T_SDOT]
         for sub in range(nsub):
             if sub > 0:
-                _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, team)
+                _evaluate_env(
+                    b,
+                    t0 + sub * h,
+                    step,
+                    pose,
+                    s_arr,
+                    tab,
+                    nseg,
+                    offsets,
+                    obst,
+                    nobst,
+                    motion,
+                    fail_t,
+                    key,
+                    params,
+                    rec,
+                    team,
+                )
                 sdot = team[b, T_SDOT]
                 for i in range(n):
                     collided[b, i] = collided[b, i] or rec[b, i, R_COLLIDED] != 0.0
@@ -269,7 +418,9 @@ def _step_kernel(
             if s_new >= p[P_S_END] - S_END_TOL * p[P_S_END]:  # absorb the round-off of summing h
                 s_new = p[P_S_END]
             s_arr[b] = max(s_new, 0.0)
-        _evaluate_env(b, pose, s_arr, tab, nseg, offsets, obst, nobst, params, rec, team)
+        _evaluate_env(
+            b, t0 + p[P_DT], step, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team
+        )
         t_arr[b] += p[P_DT]
         steps[b] += 1
         out_t[b], out_steps[b] = t_arr[b], steps[b]
@@ -302,6 +453,14 @@ def scenario_params(sc: Scenario) -> np.ndarray:
     p[P_INFLATE] = sc.body_radius if sc.collision_model == "body" else 0.0
     p[P_BODY], p[P_ROBOT_R], p[P_ROBOT_BIG_R] = sc.body_radius, sc.robot_r, sc.robot_R
     p[P_S_END] = sc.path.s_end
+    p[P_MOVING] = 1.0 if any(o.moving for o in sc.obstacles) else 0.0
+    p[P_DELAY] = sc.actuation_delay
+    p[P_ACT_MUL], p[P_ACT_ADD] = sc.actuation_noise_mul, sc.actuation_noise_add
+    p[P_SENSE_RANGE] = np.inf if sc.sensing_range is None else sc.sensing_range
+    p[P_SENSE_NOISE] = sc.sensing_noise
+    sensing = sc.sensing_range is not None or sc.sensing_noise > 0.0
+    p[P_C1_SENSED] = 1.0 if sensing and sc.c1_sensing == "sensed" else 0.0
+    p[P_FAILURES] = 1.0 if sc.failures else 0.0
     return p
 
 
@@ -361,6 +520,11 @@ class FormationSim:
         self._nseg = np.ones(B, dtype=np.int64)
         self._obst = np.zeros((B, max(len(first.obstacles), 1), N_OBSTACLE_COLS))
         self._nobst = np.zeros(B, dtype=np.int64)
+        self._motion = np.zeros((B, self._obst.shape[1], N_MOTION_COLS))
+        self._fail_t = np.full((B, N), np.inf)
+        self._queue = np.zeros((B, first.actuation_delay + 1, N, 2))  # the delayed commands
+        self._keys = np.zeros(B, dtype=np.uint64)  # each env's noise key (drawn at reset)
+        self._noise_rngs = [np.random.default_rng([b, NOISE_STREAM]) for b in range(B)]
         self._offsets = np.zeros((B, N, 2))
         self.params = np.zeros((B, N_PARAMS))
         self.pose = np.zeros((B, N, 3))
@@ -396,10 +560,21 @@ class FormationSim:
         if nobs > self._obst.shape[1]:
             grow = np.zeros((self.n_envs, nobs - self._obst.shape[1], N_OBSTACLE_COLS))
             self._obst = np.concatenate([self._obst, grow], 1)
+            grow = np.zeros((self.n_envs, nobs - self._motion.shape[1], N_MOTION_COLS))
+            self._motion = np.concatenate([self._motion, grow], 1)
+        if sc.actuation_delay + 1 > self._queue.shape[1]:
+            grow = np.zeros((self.n_envs, sc.actuation_delay + 1 - self._queue.shape[1], self.n_robots, 2))
+            self._queue = np.concatenate([self._queue, grow], 1)
         self._tab[b, :nseg] = sc.path.table
         self._nseg[b] = nseg
-        self._obst[b, :nobs] = [(o.x, o.y, o.r, o.R) for o in sc.obstacles] if nobs else np.zeros((0, N_OBSTACLE_COLS))
+        self._obst[b] = 0.0
+        self._obst[b, :nobs, : O_BIG_R + 1] = [(o.x, o.y, o.r, o.R) for o in sc.obstacles] if nobs else np.zeros((0, 4))
+        self._motion[b] = 0.0
+        self._motion[b, :nobs] = [o.motion_row() for o in sc.obstacles] if nobs else np.zeros((0, N_MOTION_COLS))
         self._nobst[b] = nobs
+        self._fail_t[b] = np.inf
+        for robot, time in sc.failures:
+            self._fail_t[b, robot] = time
         self._offsets[b] = sc.offsets
         self.params[b] = scenario_params(sc)
         self.scenarios[b] = sc
@@ -419,6 +594,9 @@ class FormationSim:
         drawn = self._draw_all(ids, seeds)
         for q, (b, rng, sc) in enumerate(drawn):
             self.rngs[b] = rng
+            if seeds is not None:
+                self._noise_rngs[b] = np.random.default_rng([seeds[q], NOISE_STREAM])
+            self._keys[b] = self._noise_rngs[b].integers(0, 2**64, dtype=np.uint64)
             self._load(b, sc)
             self._place(b, rng, sc, None if poses is None else poses[q])
         return self._evaluate(ids)
@@ -461,6 +639,7 @@ class FormationSim:
         self.steps[b] = 0
         self.epochs[b] += 1
         self.last_action[b] = 0.0
+        self._queue[b] = 0.0
 
     def _evaluate(self, ids: list[int]) -> StepRecord:
         """A new record in which the envs ``ids`` are evaluated afresh and the others kept."""
@@ -471,7 +650,7 @@ class FormationSim:
         else:
             rec, team, collided = self.record.robot.copy(), self.record.team.copy(), self.record.collided.copy()
         idx = np.asarray(ids, dtype=np.int64)
-        pick(_evaluate_kernel, len(idx))(idx, self.pose, self.s, *self._tables(), rec, team)
+        pick(_evaluate_kernel, len(idx))(idx, self.t, self.steps, self.pose, self.s, *self._tables(), rec, team)
         collided[idx] = rec[idx, :, R_COLLIDED] != 0.0
         self.record = StepRecord(
             rec, team, collided, self.pose.copy(), self.last_action.copy(), self.t.copy(), self.steps.copy()
@@ -507,7 +686,17 @@ class FormationSim:
         previous = self.record
         out = self._buffers()
         pick(_step_kernel, self.n_envs)(
-            mask, a, self.pose, self.s, self.t, self.steps, *self._tables(), self.record.team, self.last_action, *out
+            mask,
+            a,
+            self.pose,
+            self.s,
+            self.t,
+            self.steps,
+            *self._tables(),
+            self._queue,
+            self.record.team,
+            self.last_action,
+            *out,
         )
         if mask is not self._everyone and not mask.all():
             still = ~mask
@@ -518,8 +707,19 @@ class FormationSim:
 
     def _tables(self) -> tuple:
         """The per-env tables every kernel reads, in their argument order: path segments and their
-        count, formation offsets, obstacles and their count, parameters."""
-        return self._tab, self._nseg, self._offsets, self._obst, self._nobst, self.params
+        count, formation offsets, obstacles and their count, obstacle motion, failure times, noise
+        keys, parameters."""
+        return (
+            self._tab,
+            self._nseg,
+            self._offsets,
+            self._obst,
+            self._nobst,
+            self._motion,
+            self._fail_t,
+            self._keys,
+            self.params,
+        )
 
     def _buffers(self):
         """Arrays for the next record: the spare record's, if nobody else holds it or its arrays.
@@ -589,13 +789,29 @@ class FormationSim:
 
     @property
     def obstacle_table(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(obstacles, counts)``: ``(B, M_max, 4)`` rows ``O_X, O_Y, O_R, O_BIG_R`` (zero-padded)
-        and ``(B,)`` how many rows of each env are real. Read-only views for kernels."""
+        """``(obstacles, counts)``: ``(B, M_max, 6)`` rows ``O_X, O_Y, O_R, O_BIG_R, O_VX, O_VY`` at
+        the current time (zero-padded) and ``(B,)`` how many rows of each env are real. Read-only
+        views for kernels."""
         obst, count = self._obst.view(), self._nobst.view()
         obst.setflags(write=False)
         count.setflags(write=False)
         return obst, count
 
     def obstacles(self, b: int) -> np.ndarray:
-        """Obstacles of env ``b`` as ``(M, 4)`` rows ``(x, y, r, R)``."""
-        return self._obst[b, : self._nobst[b]].copy()
+        """Obstacles of env ``b`` now, as ``(M, 4)`` rows ``(x, y, r, R)``."""
+        return self._obst[b, : self._nobst[b], : O_BIG_R + 1].copy()
+
+    @property
+    def noise_keys(self) -> np.ndarray:
+        """``(B,)`` uint64: each env's key of the sensing and actuation noise, drawn at reset from a
+        generator of its own (read-only view)."""
+        keys = self._keys.view()
+        keys.setflags(write=False)
+        return keys
+
+    @property
+    def failure_times(self) -> np.ndarray:
+        """``(B, N)`` the time each robot fails, s (inf: never); read-only view."""
+        out = self._fail_t.view()
+        out.setflags(write=False)
+        return out

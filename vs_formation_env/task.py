@@ -26,6 +26,7 @@ from .record import (
     R_CLEAR_OBS,
     R_CLEAR_ROB,
     R_E,
+    R_FAILED,
     R_GAMMA_OBS,
     R_GAMMA_ROB,
     R_THD,
@@ -115,6 +116,9 @@ class EnvOptions:
     k_robots: int = 3
     #: Append the scripted C1 action to each robot's observation.
     include_c1_action: bool = False
+    #: Append each listed obstacle's velocity and each listed robot's failed flag to the observation
+    #: (for moving obstacles and robot failures).
+    observe_dynamics: bool = False
     #: Gains of the C1 controller whose reference (and, in residual mode, action) the env uses.
     c1_gains: C1Gains = dataclasses.field(default_factory=C1Gains)
     #: Control periods an action is held for: the policy decides every ``decision_period`` steps of
@@ -132,7 +136,7 @@ class EnvOptions:
         check_choice("action_mode", self.action_mode, ACTION_MODES)
         for name, (low, high, low_open) in OPTION_RANGES.items():
             check_number(name, getattr(self, name), low=low, high=high, low_open=low_open)
-        for name in ("terminate_on_collision", "include_c1_action"):
+        for name in ("terminate_on_collision", "include_c1_action", "observe_dynamics"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if self.max_steps is not None:
@@ -150,7 +154,7 @@ class EnvOptions:
     @property
     def layout(self) -> ObsLayout:
         """The observation layout these options give."""
-        return ObsLayout(self.k_obstacles, self.k_robots, self.include_c1_action, self.gamma_cap)
+        return ObsLayout(self.k_obstacles, self.k_robots, self.include_c1_action, self.gamma_cap, self.observe_dynamics)
 
     def to_dict(self) -> dict[str, Any]:
         """Every field as plain JSON values (the gains as a table); :meth:`from_dict` inverts it."""
@@ -184,8 +188,11 @@ def _reward_kernel(robot, team, collided, params, tracking_weight, gamma_cap, pr
         dt = params[b, P_DT]
         progress = progress_weight / n * team[b, T_SDOT]
         for i in range(n):
-            gamma = min(robot[b, i, R_GAMMA_OBS] + robot[b, i, R_GAMMA_ROB], gamma_cap)
-            out[b, i] = (progress - tracking_weight * robot[b, i, R_E] - gamma) * dt
+            if robot[b, i, R_FAILED] != 0.0:  # a failed robot's terms have left F_obj
+                out[b, i] = progress * dt
+            else:
+                gamma = min(robot[b, i, R_GAMMA_OBS] + robot[b, i, R_GAMMA_ROB], gamma_cap)
+                out[b, i] = (progress - tracking_weight * robot[b, i, R_E] - gamma) * dt
             if collided[b, i]:
                 out[b, i] -= penalty
 
@@ -195,7 +202,8 @@ class FormationCore:
 
     Reward of robot i at a step (decision 3 of ``docs/design.md``):
     ``-(tracking_weight * e_i + min(Gamma_i, gamma_cap)) * dt + progress_weight * s' * dt / N``
-    ``- collision_penalty`` if robot i collided during the step.
+    ``- collision_penalty`` if robot i collided during the step. A failed robot gets the progress
+    term only (its terms have left F_obj).
     """
 
     def __init__(self, source, n_envs: int, options: EnvOptions):

@@ -1,0 +1,97 @@
+"""The closed forms of the world beyond the paper: obstacle motion and counter-based noise.
+
+The paper's world is static, perfectly sensed and ideally actuated. The scenario
+options that depart from it (``docs/beyond_the_paper.md``) use two pieces of
+maths, written once here and called from the kernels and from Python alike.
+
+**Obstacle motion.** An obstacle with start centre ``(x, y)``, drift
+``(v_x, v_y)``, oscillation amplitude ``(a_x, a_y)``, angular frequency
+``omega = 2 pi / T`` and phase ``phi`` is at
+
+    p(t) = (x, y) + (v_x, v_y) t + (a_x, a_y) (sin(omega t + phi) - sin(phi))
+
+with velocity ``p'(t) = (v_x, v_y) + (a_x, a_y) omega cos(omega t + phi)``, so
+``p(0) = (x, y)``. It is evaluated from the time of the state, never
+integrated, so a moving obstacle has no drift error and a held env's
+obstacles stay where they are.
+
+**Noise.** A Gaussian draw is a pure function of a 64-bit key and three
+counters (``gauss_pair(key, a, b, c)``: two independent standard normals by
+Box-Muller from the SplitMix64 hash of the counters). Each env has a key of
+its own, drawn at reset from a generator separate from the one that draws
+the scenario and the start poses, so switching noise on never shifts a
+seeded field; and a quantity asked for twice (the observation built again,
+the sensed potential C1 reads) sees the same draw.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import jit
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+
+#: Counter ``c`` of :func:`gauss_pair` for each use, so no two uses share a draw.
+STREAM_SENSE_OBSTACLE, STREAM_SENSE_ROBOT, STREAM_ACT_MUL, STREAM_ACT_ADD = 0, 1, 2, 3
+#: Items (obstacles, robots) per stream in the counter ``c = stream * STREAM_ITEMS + item``.
+STREAM_ITEMS = 1 << 20
+
+
+@jit
+def _mix(z):
+    """SplitMix64's finaliser: a bijection of uint64 with good avalanche."""
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    return z ^ (z >> _S31)
+
+
+@jit
+def gauss_pair(key, a, b, c):
+    """Two independent standard normals, a pure function of ``key`` (uint64) and the non-negative
+    integer counters ``a, b, c`` (step, robot, stream*2**20 + item, say)."""
+    h = _mix(key + _GOLDEN * np.uint64(a + 1))
+    h = _mix(h + _GOLDEN * np.uint64(b + 1))
+    h1 = _mix(h + _GOLDEN * np.uint64(2 * c + 1))
+    h2 = _mix(h + _GOLDEN * np.uint64(2 * c + 2))
+    u1 = (float(h1 >> _S11) + 1.0) * _TO_UNIT  # (0, 1]
+    u2 = float(h2 >> _S11) * _TO_UNIT  # [0, 1)
+    rad = math.sqrt(-2.0 * math.log(u1))
+    return rad * math.cos(2.0 * math.pi * u2), rad * math.sin(2.0 * math.pi * u2)
+
+
+@jit
+def obstacle_state(x, y, vx, vy, ax, ay, omega, phase, t):
+    """``(x(t), y(t), x'(t), y'(t))`` of a moving obstacle (the closed form above)."""
+    sp = math.sin(phase)
+    arg = omega * t + phase
+    s, c = math.sin(arg), math.cos(arg)
+    return x + vx * t + ax * (s - sp), y + vy * t + ay * (s - sp), vx + ax * omega * c, vy + ay * omega * c
+
+
+@jit
+def stream_pair(key, step, i, stream, item):
+    """Two standard normals of ``stream`` for robot ``i``, ``item`` at control step ``step``."""
+    return gauss_pair(key, step, i, stream * STREAM_ITEMS + item)
+
+
+@jit
+def sensed_offset(key, step, i, item, stream, sigma):
+    """The noise robot ``i`` sees on the position of ``item`` at control step ``step``, m:
+    ``sigma`` times two standard normals of the env's stream (``(0, 0)`` when ``sigma = 0``)."""
+    if sigma == 0.0:
+        return 0.0, 0.0
+    ex, ey = stream_pair(key, step, i, stream, item)
+    return sigma * ex, sigma * ey
+
+
+@jit
+def visible(d, r, sensing_range):
+    """Whether something whose centre is ``d`` away and whose singular radius is ``r`` is in range."""
+    return d - r <= sensing_range
