@@ -45,10 +45,15 @@ import os
 import sys
 from dataclasses import dataclass
 
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
 import numpy as np
 
 import vs_formation_env as vfe
-from vs_formation_env.config import PATH_LAWS, law_choice
+from vs_formation_env.config import FIELD_NAMES, PATH_LAWS, law_choice
 from vs_formation_env.io import FolderBusy, folder_lock, replaced_folder, write_json, write_text
 from vs_formation_env.metrics import METRIC_NAMES
 from vs_formation_env.policies import POLICIES, build_policy, policy_factory
@@ -237,6 +242,38 @@ def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overr
         raise UsageError(str(exc)) from None
     chosen = seeds if seeds is not None else [0]
     return sc.name, [sc] * len(chosen), chosen
+
+
+def parse_sets(items: list[str] | None) -> dict:
+    """``--set FIELD=VALUE`` (repeatable): scenario fields for every scenario, checked against the
+    Scenario's fields before anything runs. VALUE is TOML (``3``, ``0.05``, ``"sensed"``,
+    ``[[0, 20.0]]``); a bare word is a string (``sensed``), and ``none`` gives a field whose
+    default is none (``sensing_range``, ``time_limit``, ``workspace``) that default."""
+    out: dict = {}
+    for item in items or []:
+        name, eq, text = item.partition("=")
+        name = name.strip()
+        if not eq or not name:
+            raise UsageError(f"--set takes FIELD=VALUE (e.g. --set sensing_noise=0.05), got {item!r}")
+        if name not in FIELD_NAMES or name in ("name", "path", "offsets", "obstacles", "meta"):
+            allowed = ", ".join(f for f in FIELD_NAMES if f not in ("name", "path", "offsets", "obstacles", "meta"))
+            raise UsageError(f"--set {name!r} is not a scenario field it can set; fields: {allowed}")
+        if name in out:
+            raise UsageError(f"--set names {name!r} twice")
+        text = text.strip()
+        try:
+            out[name] = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            if text == "none" and name in ("time_limit", "sensing_range", "workspace"):
+                out[name] = None  # the default "none given" (TOML has no null)
+                continue
+            if text.isidentifier():  # a bare word is a string: --set c1_sensing=sensed
+                out[name] = text
+                continue
+            raise UsageError(
+                f"--set {name}: {text!r} is not a TOML value (a number, a quoted string or an array)"
+            ) from None
+    return out
 
 
 def setting_overrides(dt: float | None, perturb: float) -> dict:
@@ -490,6 +527,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--dt", help="comma-separated control periods to sweep, s, e.g. 0.005,0.01 (default: each scenario's)"
     )
     ap.add_argument("--perturb", type=float, help="std of Gaussian start-pose noise, m and rad (default: 0)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="repeatable: a scenario field for every scenario, VALUE in TOML (e.g. actuation_delay=2)",
+    )
     ap.add_argument("--baseline", help="policy the others are compared with, seed by seed (one of --policy)")
     ap.add_argument("--out", default="results/evaluate", help="output folder (default: results/evaluate)")
     ap.add_argument(
@@ -513,9 +556,10 @@ def build_parser() -> argparse.ArgumentParser:
 def plan(args) -> list[Job]:
     seeds = parse_seeds(args.seeds)
     if args.paper:
-        if args.scenario or args.policy or args.law or args.baseline:
+        if args.scenario or args.policy or args.law or args.baseline or args.set:
             raise UsageError(
-                "--paper runs fixed comparisons; do not combine it with --scenario, --policy, --law or --baseline"
+                "--paper runs fixed comparisons; do not combine it with "
+                "--scenario, --policy, --law, --baseline or --set"
             )
         from .paper_report import paper_jobs
 
@@ -524,6 +568,10 @@ def plan(args) -> list[Job]:
         return paper_jobs(dts, sigma, seeds)
     dts = parse_dt_list(args.dt)
     sigma = parse_perturb(args.perturb)
+    fields = parse_sets(args.set)
+    for name, flag, given in (("dt", "--dt", args.dt), ("path_law", "--law", args.law)):
+        if name in fields and given is not None:
+            raise UsageError(f"--set {name} and {flag} both given; use one")
     policies = args.policy or ["c1", "c2"]
     if len(set(policies)) != len(policies):
         raise UsageError(f"--policy names a policy twice: {policies}")
@@ -537,7 +585,8 @@ def plan(args) -> list[Job]:
     jobs, label_of = [], {}
     for spec in specs:
         for dt in dts:
-            label, scs, sds = resolve_scenarios(spec, seeds, args.law, setting_overrides(dt, sigma))
+            kw = {**fields, **setting_overrides(dt, sigma)}
+            label, scs, sds = resolve_scenarios(spec, seeds, args.law, kw)
             if label_of.setdefault(label, spec) != spec:  # results are keyed by name: one name, one scenario
                 first = label_of[label]
                 raise UsageError(f"--scenario {first!r} and {spec!r} are both named {label!r}; rename one (its 'name')")
@@ -606,6 +655,7 @@ def main(argv=None) -> int:
         "seeds": args.seeds,
         "dt": sorted({j.dt for j in jobs}),
         "perturb": sorted({j.perturb for j in jobs}),
+        "set": parse_sets(args.set) if not args.paper else {},
         "baseline": args.baseline,
         "paper": args.paper,
         "vs_formation_env": vfe.__version__,
