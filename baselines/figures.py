@@ -1,10 +1,11 @@
 """The evaluation figures (PNG), drawn from recorded trajectories of each job's first seed (every seed
 with ``--figures all``).
 
-* ``traj_<scenario>_<policy>_<law>.png``: robot paths, the centre path, obstacles with both radii,
-  the formation polygon and the robots' bodies every ``POLYGON_EVERY`` seconds (like the paper's
-  Figs. 7-8, 12-13, 15-17), start, end and place-holder poses with headings, collisions and trapped
-  robots marked with their times;
+* ``traj_<scenario>_<policy>_<law>.png``: robot paths, the centre path, obstacles with both radii
+  (a moving one at the end, faint at the start, and its trail), the formation polygon and the
+  robots' bodies every ``POLYGON_EVERY`` seconds (like the paper's Figs. 7-8, 12-13, 15-17), start,
+  end and place-holder poses with headings, collisions, trapped robots and failed robots marked
+  with their times;
 * ``errors_<...>.png``: each robot's position and heading error to its place-holder over time (Figs. 9-10);
 * ``fobj_<scenario>.png``: F_obj over time for every compared policy and law (Figs. 11, 14).
 """
@@ -16,6 +17,7 @@ import os
 import numpy as np
 
 from vs_formation_env.io import atomic_path
+from vs_formation_env.render import obstacle_trail
 
 POLYGON_EVERY = 4.0  # s
 LABEL_BOX = dict(boxstyle="round,pad=0.15", fc="white", ec="0.6", lw=0.5, alpha=0.85)  # event times
@@ -52,10 +54,13 @@ def _events(flags: np.ndarray) -> list[tuple[int, int]]:
 def trajectory_figure(traj: dict, sim, title: str, path: str, column: int = 0, bodies: bool = True) -> None:
     """Robot paths of recorded env ``column`` (``traj["envs"][column]`` of ``sim``).
 
-    Drawn: the centre path; each obstacle's singular disc r (filled) and detection ring R (dotted);
-    each robot's path with its start (dot and heading), its end (arrow) and its place-holder at the
-    end (square and heading); the formation polygon and, with ``bodies``, each robot's body disc every
-    ``POLYGON_EVERY`` s; a cross where a robot collides and a diamond where it gets trapped, with the time.
+    Drawn: the centre path; each obstacle's singular disc r (filled) and detection ring R (dotted)
+    where it is at the end (``sim.obstacles``), and for a moving one its disc r faint at ``t = 0`` and
+    its trail (dashed) from ``t = 0`` to the column's last time; each robot's path with its start
+    (dot and heading), its end (arrow) and its place-holder at the end (square and heading); the
+    formation polygon and, with ``bodies``, each robot's body disc every ``POLYGON_EVERY`` s; a cross
+    where a robot collides, a diamond where it gets trapped and a black square where it fails (the
+    first state ``traj["failed"]`` flags; from there it stands still), with the time.
     """
     plt = _plt()
     from matplotlib.lines import Line2D
@@ -66,10 +71,15 @@ def trajectory_figure(traj: dict, sim, title: str, path: str, column: int = 0, b
     fig, ax = plt.subplots(figsize=(SIZE[0] + 2.2, SIZE[1]))
     pts = sc.path.points(500)
     ax.plot(pts[:, 0], pts[:, 1], color="0.6", lw=1.2, ls="--", label="centre path R0(s)")
+    pose, des, t = traj["pose"][:, column], traj["desired_pose"][:, column], traj["t"][:, column]
+    moving = [o for o in sc.obstacles if o.moving]
+    for o in moving:
+        ax.add_patch(Circle((o.x, o.y), o.r, color="tab:red", alpha=0.15, lw=0))
+        trail = obstacle_trail(o, 0.0, float(t[-1]))
+        ax.plot(trail[:, 0], trail[:, 1], color="tab:red", lw=0.8, ls="--", alpha=0.7)
     for x, y, r, R in sim.obstacles(env):
         ax.add_patch(Circle((x, y), R, fill=False, ls=":", color="tab:red"))
         ax.add_patch(Circle((x, y), r, color="tab:red", alpha=0.7))
-    pose, des, t = traj["pose"][:, column], traj["desired_pose"][:, column], traj["t"][:, column]
     n = pose.shape[1]
     colours = [f"C{i % 10}" for i in range(n)]
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
@@ -120,6 +130,18 @@ def trajectory_figure(traj: dict, sim, title: str, path: str, column: int = 0, b
                 f"t={t[k]:.1f} s", pose[k, i, :2], (7, -11), textcoords="offset points", fontsize=7, bbox=LABEL_BOX
             )
             marks.append("trapped")
+    if "failed" in traj:
+        for k, i in _events(traj["failed"][:, column]):
+            ax.plot(*pose[k, i, :2], "s", color="k", ms=8, zorder=6)
+            ax.annotate(
+                f"failed t={t[k]:.1f} s",
+                pose[k, i, :2],
+                (7, 17),
+                textcoords="offset points",
+                fontsize=7,
+                bbox=LABEL_BOX,
+            )
+            marks.append("failed")
     handles, labels = ax.get_legend_handles_labels()
     extra = [
         (Patch(color="tab:red", alpha=0.7), "obstacle: singular radius r"),
@@ -129,12 +151,19 @@ def trajectory_figure(traj: dict, sim, title: str, path: str, column: int = 0, b
         (Line2D([], [], marker=">", color="0.3", ls=""), "end heading"),
         (Line2D([], [], marker="s", mfc="none", mec="0.3", ls=""), "place-holder at the end"),
     ]
+    if moving:
+        extra[2:2] = [
+            (Line2D([], [], color="tab:red", lw=0.8, ls="--", alpha=0.7), "moving obstacle (trail)"),
+            (Patch(color="tab:red", alpha=0.15, lw=0), "moving obstacle at t = 0"),
+        ]
     if bodies:
         extra.append((Patch(color="0.3", alpha=0.15), f"body, radius {sc.body_radius:g} m"))
     if "collision" in marks:
         extra.append((Line2D([], [], marker="X", color="red", mec="k", ls="", ms=9), "collision (time)"))
     if "trapped" in marks:
         extra.append((Line2D([], [], marker="D", color="orange", mec="k", ls=""), "robot trapped (time)"))
+    if "failed" in marks:
+        extra.append((Line2D([], [], marker="s", color="k", ls=""), "robot failed (time)"))
     ax.legend(
         handles + [h for h, _ in extra],
         labels + [lab for _, lab in extra],

@@ -1,15 +1,39 @@
 """Drawing with matplotlib (imported only here, only when rendering); reads a snapshot, never changes state.
 
 A fixed camera over the scenario's workspace: the centre path (the part
-travelled darker), obstacles with their detection rings, the robots with
-heading, body radius and id (a red rim while colliding), their place-holders,
-the formation polygon and the C1 reference points, a scale bar in metres and a
-legend.
+travelled darker), obstacles where they are now with their detection rings
+(a moving one with its trail over the last :data:`TRAIL_SECONDS`), the robots
+with heading, body radius and id (a red rim while colliding; grey with a cross
+once failed), their place-holders, the formation polygon and the C1 reference
+points, a scale bar in metres and a legend.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .disturbances import obstacle_state
+
+#: A moving obstacle's trail in a frame covers the last this many seconds.
+TRAIL_SECONDS = 5.0
+#: Points per oscillation period in :func:`obstacle_trail`.
+TRAIL_POINTS_PER_PERIOD = 48
+#: The body colour of a failed robot.
+FAILED_GREY = "0.55"
+
+
+def obstacle_trail(o, t0: float, t1: float) -> np.ndarray:
+    """Centre of obstacle ``o`` (an :class:`~vs_formation_env.Obstacle`) at evenly spaced times from
+    ``t0`` to ``t1``, both included: ``(K, 2)``, m, from the closed form
+    :func:`~vs_formation_env.disturbances.obstacle_state`. ``K`` is 2 without an oscillation, else
+    ``1 + ceil(TRAIL_POINTS_PER_PERIOD (t1 - t0) / period)`` (at least 2)."""
+    k = 2
+    if o.omega > 0.0:
+        k = max(2, 1 + math.ceil(TRAIL_POINTS_PER_PERIOD * (t1 - t0) / o.period))
+    times = np.linspace(t0, t1, k)
+    return np.array([obstacle_state(o.x, o.y, o.vx, o.vy, o.ax, o.ay, o.omega, o.phase, t)[:2] for t in times])
 
 
 def _pyplot(backend: str | None = None):
@@ -57,29 +81,48 @@ class Renderer:
         ax.plot(pts[:, 0], pts[:, 1], color="0.75", lw=1.5)
         done = pts[: int(399 * min(sim.s[b] / sc.path.s_end, 1.0)) + 1]
         ax.plot(done[:, 0], done[:, 1], color="0.35", lw=2.0)
+        rec = sim.record
+        t_now = float(rec.t[b])
+        moving = [o for o in sc.obstacles if o.moving]
+        if t_now > 0.0:
+            for o in moving:
+                trail = obstacle_trail(o, max(0.0, t_now - TRAIL_SECONDS), t_now)
+                ax.plot(trail[:, 0], trail[:, 1], color="tab:red", lw=1.2, alpha=0.45, solid_capstyle="round")
         for x, y, r, R in sim.obstacles(b):
             ax.add_patch(Circle((x, y), R, fill=False, ls="--", color="tab:red", alpha=0.6))
             ax.add_patch(Circle((x, y), r, color="tab:red", alpha=0.8))
-        rec = sim.record
         desired = rec.desired_pose[b]
         if len(desired) >= 3:
             ax.add_patch(Polygon(desired[:, :2], closed=True, fill=False, color="tab:green", alpha=0.5))
         ax.scatter(desired[:, 0], desired[:, 1], marker="x", color="tab:green", s=40, zorder=3)
         ax.scatter(reference[b, :, 0], reference[b, :, 1], marker="+", color="tab:orange", s=40, zorder=3)
-        hit = rec.collided[b]
+        hit, failed = rec.collided[b], rec.failed[b]
+        body = sc.body_radius
         for i, (x, y, th) in enumerate(rec.pose[b]):
             edge = dict(ec="red", lw=2.5) if hit[i] else dict(ec="none")
-            ax.add_patch(Circle((x, y), sc.body_radius, fc="tab:blue", alpha=0.6, zorder=4, **edge))
+            fill = FAILED_GREY if failed[i] else "tab:blue"
+            ax.add_patch(Circle((x, y), body, fc=fill, alpha=0.6, zorder=4, **edge))
             ax.plot(
-                [x, x + 1.3 * sc.body_radius * np.cos(th)],
-                [y, y + 1.3 * sc.body_radius * np.sin(th)],
-                color="k",
+                [x, x + 1.3 * body * np.cos(th)],
+                [y, y + 1.3 * body * np.sin(th)],
+                color="0.3" if failed[i] else "k",
                 lw=2,
                 zorder=5,
             )
-            ax.text(x, y - 1.6 * sc.body_radius, str(i), ha="center", va="top", fontsize=8, zorder=6)
+            if failed[i]:  # a cross over the body
+                c = 0.7 * body
+                ax.plot(
+                    [x - c, x + c, np.nan, x - c, x + c], [y - c, y + c, np.nan, y + c, y - c], "k-", lw=1.5, zorder=6
+                )
+            label = f"{i} failed" if failed[i] else str(i)
+            ax.text(x, y - 1.6 * body, label, ha="center", va="top", fontsize=8, zorder=6)
         self._scale_bar(ax, x0, x1, y0, y1)
-        ax.legend(handles=self._legend(), loc="upper right", fontsize=7, framealpha=0.8)
+        handles = self._legend()
+        if moving:
+            handles = handles + [self._extra("trail")]
+        if failed.any():
+            handles = handles + [self._extra("failed")]
+        ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
         status = "   COLLISION" if hit.any() else ""
         ax.text(
             0.02,
@@ -119,6 +162,19 @@ class Renderer:
                 Line2D([], [], color="0.35", lw=2, label="path travelled"),
             ]
         return self._handles
+
+    @staticmethod
+    def _extra(what: str):
+        """The legend entry of a moving obstacle's trail or of a failed robot."""
+        from matplotlib.lines import Line2D
+
+        if what == "trail":
+            return Line2D(
+                [], [], color="tab:red", lw=1.2, alpha=0.45, label=f"obstacle trail, last {TRAIL_SECONDS:g} s"
+            )
+        return Line2D(
+            [], [], marker="X", ms=8, mfc=FAILED_GREY, mec="k", ls="", alpha=0.8, label="failed robot (stands still)"
+        )
 
     def close(self):
         self.plt.close(self.fig)
