@@ -2,6 +2,7 @@
 
 import json
 import pathlib
+import re
 import shlex
 
 import gymnasium
@@ -19,7 +20,8 @@ TABLE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "INVALID_INPUTS.m
 def rows():
     out = []
     for line in TABLE.read_text().splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        # cells split at the unescaped pipes; an escaped pipe inside a cell is a literal one
+        cells = [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
         if len(cells) == 4 and cells[0].isdigit():
             out.append((int(cells[0]), cells[1], cells[2].strip("`"), cells[3]))
     return out
