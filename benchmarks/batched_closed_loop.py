@@ -1,6 +1,7 @@
 """Closed-loop throughput of the batched simulator driven by the paper's C1.
 
     python benchmarks/batched_closed_loop.py [--steps 200] [--batches 1 64 1024 4096]
+    python benchmarks/batched_closed_loop.py --features --batches 4096 --repeats 7
 
 Scenario: ``paper_set1`` (N = 3 robots, 2 obstacles) with a third obstacle
 added on the path so that three obstacles are in play. One env-step is one
@@ -13,6 +14,11 @@ nearest batched multi-robot simulator (``pip install -e ".[bench]"``;
 skipped with a note if it is missing). Its task differs (it simulates lidar
 and forces, we a kinematic formation and a controller): the ratio is a scale,
 not a like-for-like contest.
+
+``--features``: the same loop with every option beyond the paper on (every obstacle swinging,
+sensing range and noise that C1 senses too, a delay of 2 control periods, multiplicative and
+additive actuation noise, a scheduled failure), against the paper's world as the peer, in
+paired blocks: the ratio is what the options cost.
 """
 
 from __future__ import annotations
@@ -34,17 +40,34 @@ from vs_formation_env.scenarios import paper_set1
 from vs_formation_env.sim import FormationSim
 
 
-def scenario():
+def scenario(features: bool = False):
+    """The benchmark task; with ``features``, every option beyond the paper on."""
     sc = paper_set1()
-    return sc.replace(name="bench", obstacles=sc.obstacles + (Obstacle(0.5, -0.3, 0.2, 0.3),))
+    sc = sc.replace(name="bench", obstacles=sc.obstacles + (Obstacle(0.5, -0.3, 0.2, 0.3),))
+    if not features:
+        return sc
+    swing = tuple(
+        Obstacle(o.x, o.y, o.r, o.R, vx=0.01, ax=0.3, ay=0.2, period=8.0, phase=0.5 * n)
+        for n, o in enumerate(sc.obstacles)
+    )
+    return sc.replace(
+        obstacles=swing,
+        sensing_range=2.0,
+        sensing_noise=0.02,
+        c1_sensing="sensed",
+        actuation_delay=2,
+        actuation_noise_mul=0.05,
+        actuation_noise_add=0.01,
+        failures=((2, 1e5),),  # checked at every step, never reached
+    )
 
 
 class ClosedLoop:
     """Simulator + C1 at batch size B, timed in blocks."""
 
-    def __init__(self, batch: int):
+    def __init__(self, batch: int, features: bool = False):
         self.batch = batch
-        self.sim = FormationSim(scenario(), n_envs=batch)
+        self.sim = FormationSim(scenario(features), n_envs=batch)
         self.policy = C1Policy()
         self.sim.reset(seed=0)
         self.policy.reset(self.sim)
@@ -86,7 +109,13 @@ def main(argv=None) -> None:
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 4096])
     ap.add_argument("--repeats", type=int, default=5, help="blocks per batch size (medians are shown)")
     ap.add_argument("--no-peer", action="store_true", help="skip the VMAS comparison")
+    ap.add_argument(
+        "--features", action="store_true", help="every option beyond the paper on, against the paper's world"
+    )
     args = ap.parse_args(argv)
+    if args.features:
+        features(args)
+        return
     try:
         import vmas  # noqa: F401
 
@@ -112,6 +141,24 @@ def main(argv=None) -> None:
                 f"ratio {np.median(ratios):.1f}x (paired blocks, range {ratios.min():.1f}-{ratios.max():.1f}x)",
                 flush=True,
             )
+
+
+def features(args) -> None:
+    """Every option beyond the paper on, against the paper's world, in alternating blocks."""
+    for b in args.batches:
+        steps = args.steps if b > 1 else 20 * args.steps
+        plain, full = ClosedLoop(b), ClosedLoop(b, features=True)
+        ours, peer = [], []
+        for _ in range(args.repeats):
+            peer.append(plain.block(steps))
+            ours.append(full.block(steps))
+        ratios = np.array(ours) / np.array(peer)
+        print(
+            f"B={b}: every feature on {np.median(ours):.0f} env-steps/s, the paper's world "
+            f"{np.median(peer):.0f}; ratio {np.median(ratios):.2f}x "
+            f"(paired blocks, range {ratios.min():.2f}-{ratios.max():.2f}x)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

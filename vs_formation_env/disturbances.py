@@ -17,7 +17,8 @@ obstacles stay where they are.
 
 **Noise.** A Gaussian draw is a pure function of a 64-bit key and three
 counters (``gauss_pair(key, a, b, c)``: two independent standard normals by
-Box-Muller from the SplitMix64 hash of the counters). Each env has a key of
+Marsaglia's polar method from the SplitMix64 hash of the counters; the sensing noise is truncated at 6
+standard deviations). Each env has a key of
 its own, drawn at reset from a generator separate from the one that draws
 the scenario and the start poses, so switching noise on never shifts a
 seeded field; and a quantity asked for twice (the observation built again,
@@ -35,8 +36,9 @@ from ._jit import jit
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
-_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
-_TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+_S30, _S27, _S31, _S32 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(32)
+_LOW32 = np.uint64(0xFFFFFFFF)
+_TO_UNIT = 1.0 / 4294967296.0  # 2**-32
 
 #: Counter ``c`` of :func:`gauss_pair` for each use, so no two uses share a draw.
 STREAM_SENSE_OBSTACLE, STREAM_SENSE_ROBOT, STREAM_ACT_MUL, STREAM_ACT_ADD = 0, 1, 2, 3
@@ -55,15 +57,19 @@ def _mix(z):
 @jit
 def gauss_pair(key, a, b, c):
     """Two independent standard normals, a pure function of ``key`` (uint64) and the non-negative
-    integer counters ``a, b, c`` (step, robot, stream*2**20 + item, say)."""
+    integer counters ``a, b, c`` (step, robot, stream * STREAM_ITEMS + item): Marsaglia's polar
+    method on pairs of 32-bit uniforms from successive hashes (accepted with probability pi/4)."""
     h = _mix(key + _GOLDEN * np.uint64(a + 1))
-    h = _mix(h + _GOLDEN * np.uint64(b + 1))
-    h1 = _mix(h + _GOLDEN * np.uint64(2 * c + 1))
-    h2 = _mix(h + _GOLDEN * np.uint64(2 * c + 2))
-    u1 = (float(h1 >> _S11) + 1.0) * _TO_UNIT  # (0, 1]
-    u2 = float(h2 >> _S11) * _TO_UNIT  # [0, 1)
-    rad = math.sqrt(-2.0 * math.log(u1))
-    return rad * math.cos(2.0 * math.pi * u2), rad * math.sin(2.0 * math.pi * u2)
+    h = _mix(h + _GOLDEN * np.uint64(b * STREAM_ITEMS * 8 + c + 1))
+    for _ in range(64):  # 64 rejections in a row have probability 1e-43
+        u = float(np.int64(h >> _S32)) * _TO_UNIT * 2.0 - 1.0
+        v = float(np.int64(h & _LOW32)) * _TO_UNIT * 2.0 - 1.0
+        q = u * u + v * v
+        if 0.0 < q < 1.0:
+            f = math.sqrt(-2.0 * math.log(q) / q)
+            return u * f, v * f
+        h = _mix(h + _GOLDEN)
+    return 0.0, 0.0
 
 
 @jit
@@ -81,14 +87,22 @@ def stream_pair(key, step, i, stream, item):
     return gauss_pair(key, step, i, stream * STREAM_ITEMS + item)
 
 
+#: Sensing noise is truncated at this many standard deviations per axis (a draw beyond it has a
+#: probability of 2e-9), so a thing farther than its detection radius plus ``SENSE_TRUNCATION *
+#: sqrt(2) * sigma`` is certainly out of it and needs no draw.
+SENSE_TRUNCATION = 6.0
+
+
 @jit
 def sensed_offset(key, step, i, item, stream, sigma):
     """The noise robot ``i`` sees on the position of ``item`` at control step ``step``, m:
-    ``sigma`` times two standard normals of the env's stream (``(0, 0)`` when ``sigma = 0``)."""
+    ``sigma`` times two standard normals of the env's stream, each truncated at
+    ``SENSE_TRUNCATION`` (``(0, 0)`` when ``sigma = 0``)."""
     if sigma == 0.0:
         return 0.0, 0.0
     ex, ey = stream_pair(key, step, i, stream, item)
-    return sigma * ex, sigma * ey
+    cut = SENSE_TRUNCATION
+    return sigma * min(max(ex, -cut), cut), sigma * min(max(ey, -cut), cut)
 
 
 @jit

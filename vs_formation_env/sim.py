@@ -25,6 +25,7 @@ from numba import prange
 from ._jit import jit, jit_parallel, pick
 from .config import Scenario, all_finite
 from .disturbances import (
+    SENSE_TRUNCATION,
     STREAM_ACT_ADD,
     STREAM_ACT_MUL,
     STREAM_SENSE_OBSTACLE,
@@ -145,13 +146,15 @@ def _sensed_gradient(b, step, pose, obst, nobst, key, p, rec):
     n = pose.shape[1]
     infl, rng, sigma = p[P_INFLATE], p[P_SENSE_RANGE], p[P_SENSE_NOISE]
     rr, rR = p[P_ROBOT_R] + infl, p[P_ROBOT_BIG_R] + infl
+    reach = SENSE_TRUNCATION * math.sqrt(2.0) * sigma  # the farthest the noise moves a centre
     for i in range(n):
         xi, yi = pose[b, i, X], pose[b, i, Y]
         gx_sum, gy_sum, eta = 0.0, 0.0, 0.0
         for m in range(nobst[b]):
             dx, dy = xi - obst[b, m, O_X], yi - obst[b, m, O_Y]
-            if not visible(math.sqrt(dx * dx + dy * dy), obst[b, m, O_R], rng):
-                continue
+            d = math.sqrt(dx * dx + dy * dy)
+            if not visible(d, obst[b, m, O_R], rng) or d > obst[b, m, O_BIG_R] + infl + reach:
+                continue  # unseen, or seen but certainly outside its detection radius
             ex, ey = sensed_offset(key[b], step, i, m, STREAM_SENSE_OBSTACLE, sigma)
             dx, dy = dx - ex, dy - ey
             R_eff = obst[b, m, O_BIG_R] + infl
@@ -164,7 +167,8 @@ def _sensed_gradient(b, step, pose, obst, nobst, key, p, rec):
             if j == i:
                 continue
             dx, dy = xi - pose[b, j, X], yi - pose[b, j, Y]
-            if not visible(math.sqrt(dx * dx + dy * dy), p[P_ROBOT_R], rng):
+            d = math.sqrt(dx * dx + dy * dy)
+            if not visible(d, p[P_ROBOT_R], rng) or d > rR + reach:
                 continue
             ex, ey = sensed_offset(key[b], step, i, j, STREAM_SENSE_ROBOT, sigma)
             dx, dy = dx - ex, dy - ey
