@@ -124,6 +124,18 @@ def test_untrained_residual_policy_is_c1_exactly(tmp_path, flags):
     assert m_ppo == m_c1
 
 
+def test_the_dynamic_level_trains_with_what_it_needs_to_see_and_starts_as_c1(tmp_path):
+    args = residual_ppo.Args(n_envs=2, out=str(tmp_path), scenario="random_dynamic_train", observe_dynamics=True)
+    venv = residual_ppo.make_venv(args)
+    layout = residual_ppo.task_of(args)[1].layout
+    assert "obstacle_velocity" in layout.slices and venv.observation_space.shape == (layout.size,)
+    model = residual_ppo.new_model(args, venv)
+    sc = vfe.get_scenario("random_dynamic_train_5")  # moving obstacles, noise C1 senses, a delay
+    (m_ppo,), _ = vfe.rollout(vfe.FormationSim(sc), LearnedPolicy(model, residual_ppo.task_of(args)[1]))
+    (m_c1,), _ = vfe.rollout(vfe.FormationSim(sc), vfe.C1Policy())
+    assert m_ppo == m_c1
+
+
 @pytest.mark.slow
 def test_smoke_training_resume_and_checkpoints(tmp_path, capsys):
     out = str(tmp_path / "run")

@@ -70,6 +70,9 @@ class Args:
     """Control period, s."""
     include_c1_action: bool = True
     """Show each robot C1's action in its observation (what a full-authority residual corrects)."""
+    observe_dynamics: bool = False
+    """Show each robot the listed obstacles' velocities and the listed robots' failed flags (for the
+    ``dynamic`` level, moving obstacles and failures; ``EnvOptions.observe_dynamics``)."""
     shield_clearance: float = 0.05
     """The shield, m (0: off): within this distance of a collision a robot gets C1's action. Saved with
     the model, so evaluation uses the same shield."""
@@ -243,6 +246,7 @@ def task_of(a: Args) -> tuple[dict, EnvOptions]:
         residual_scale=a.residual_scale,
         decision_period=a.decision_period,
         include_c1_action=a.include_c1_action,
+        observe_dynamics=a.observe_dynamics,
         shield_clearance=a.shield_clearance,
         gamma_cap=a.gamma_cap,
         collision_penalty=a.collision_penalty,
