@@ -53,7 +53,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 import numpy as np
 
 import vs_formation_env as vfe
-from vs_formation_env.config import FIELD_NAMES, PATH_LAWS, law_choice
+from vs_formation_env.config import FIELD_NAMES, NONE_DEFAULT, PATH_LAWS, law_choice
 from vs_formation_env.io import FolderBusy, folder_lock, replaced_folder, write_json, write_text
 from vs_formation_env.metrics import METRIC_NAMES
 from vs_formation_env.policies import POLICIES, build_policy, policy_factory
@@ -244,6 +244,11 @@ def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overr
     return sc.name, [sc] * len(chosen), chosen
 
 
+#: The scenario fields ``--set`` can set: all but what defines the task itself (its name, path,
+#: formation, obstacles and free data).
+SETTABLE = tuple(f for f in FIELD_NAMES if f not in ("name", "path", "offsets", "obstacles", "meta"))
+
+
 def parse_sets(items: list[str] | None) -> dict:
     """``--set FIELD=VALUE`` (repeatable): scenario fields for every scenario, checked against the
     Scenario's fields before anything runs. VALUE is TOML (``3``, ``0.05``, ``"sensed"``,
@@ -255,16 +260,15 @@ def parse_sets(items: list[str] | None) -> dict:
         name = name.strip()
         if not eq or not name:
             raise UsageError(f"--set takes FIELD=VALUE (e.g. --set sensing_noise=0.05), got {item!r}")
-        if name not in FIELD_NAMES or name in ("name", "path", "offsets", "obstacles", "meta"):
-            allowed = ", ".join(f for f in FIELD_NAMES if f not in ("name", "path", "offsets", "obstacles", "meta"))
-            raise UsageError(f"--set {name!r} is not a scenario field it can set; fields: {allowed}")
+        if name not in SETTABLE:
+            raise UsageError(f"--set {name!r} is not a scenario field it can set; fields: {', '.join(SETTABLE)}")
         if name in out:
             raise UsageError(f"--set names {name!r} twice")
         text = text.strip()
         try:
             out[name] = tomllib.loads(f"v = {text}")["v"]
         except tomllib.TOMLDecodeError:
-            if text == "none" and name in ("time_limit", "sensing_range", "workspace"):
+            if text == "none" and name in NONE_DEFAULT:
                 out[name] = None  # the default "none given" (TOML has no null)
                 continue
             if text.isidentifier():  # a bare word is a string: --set c1_sensing=sensed

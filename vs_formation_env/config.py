@@ -220,8 +220,6 @@ SCENARIO_RANGES = {
     "sensing_range": (0.0, MAX_COORD, True),  # m
     "sensing_noise": (0.0, 10.0, False),  # m
 }
-#: Fields that may be None (no limit).
-_OPTIONAL = ("time_limit", "sensing_range")
 #: Where C1's potential comes from: the true positions, or what the robot senses.
 C1_SENSING = ("truth", "sensed")
 
@@ -320,7 +318,7 @@ class Scenario:
         set_("actuation_delay", check_int("actuation_delay", self.actuation_delay, low=0, high=MAX_DELAY))
         set_("failures", _check_failures(self.failures, self.n_robots))
         for name, (low, high, low_open) in SCENARIO_RANGES.items():
-            if name in _OPTIONAL and getattr(self, name) is None:
+            if name in NONE_DEFAULT and getattr(self, name) is None:
                 continue
             set_(name, check_number(name, getattr(self, name), low=low, high=high, low_open=low_open))
         if self.robot_R <= self.robot_r:
@@ -342,7 +340,7 @@ class Scenario:
     @property
     def beyond_paper(self) -> tuple:
         """The names of the options beyond the paper that are on (empty: the paper's world)."""
-        on = [name for name in BEYOND_PAPER if name != "c1_sensing" and getattr(self, name) not in (0, 0.0, (), None)]
+        on = [name for name in BEYOND_PAPER if name != "c1_sensing" and getattr(self, name) != _DEFAULTS[name]]
         if any(o.moving for o in self.obstacles):
             on.insert(0, "moving_obstacles")
         return tuple(on)
@@ -416,6 +414,8 @@ BEYOND_PAPER = (
     "failures",
 )
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
+#: The fields whose default is None, "none given" (no time limit, unlimited sensing, fitted bounds).
+NONE_DEFAULT = tuple(name for name, default in _DEFAULTS.items() if default is None)
 #: Largest actuation delay, control periods.
 MAX_DELAY = 100
 

@@ -106,6 +106,15 @@ def sensed_offset(key, step, i, item, stream, sigma):
 
 
 @jit
-def visible(d, r, sensing_range):
-    """Whether something whose centre is ``d`` away and whose singular radius is ``r`` is in range."""
-    return d - r <= sensing_range
+def sense(key, step, i, item, stream, sigma, sensing_range, rx, ry, r, beyond):
+    """What robot ``i`` senses at control step ``step`` of ``item``, whose centre lies at ``(rx, ry)``
+    from the robot (item minus robot, m) and whose singular radius is ``r``: ``(seen, sx, sy)``.
+
+    Not seen when its edge (distance minus ``r``) lies beyond ``sensing_range``, or, to save the draw,
+    when its centre is farther than ``beyond`` (a caller that needs nothing past some distance plus
+    the noise's reach); else seen at ``(rx, ry)`` plus :func:`sensed_offset`'s noise."""
+    d = math.sqrt(rx * rx + ry * ry)
+    if d - r > sensing_range or d > beyond:
+        return False, 0.0, 0.0
+    ex, ey = sensed_offset(key, step, i, item, stream, sigma)
+    return True, rx + ex, ry + ey

@@ -171,11 +171,13 @@ class EpisodeMetrics:
         err = record.desired_pose[ids, :, :2] - record.pose[ids, :, :2]
         dist2 = (err**2).sum(axis=-1)
         failed = record.failed[ids]
+        track = record.tracking_term[ids]
         if failed.any():  # a failed robot leaves the formation metrics (it keeps its collisions)
             dist2 = np.where(failed, 0.0, dist2)
+            track = np.where(failed, 0.0, track)
         self._sum["form2"][ids] += dist2.mean(axis=-1)
         self._form_max[ids] = np.maximum(self._form_max[ids], np.sqrt(dist2.max(axis=-1)))
-        self._sum["track2"][ids] += np.where(failed, 0.0, record.tracking_term[ids]).mean(axis=-1)
+        self._sum["track2"][ids] += track.mean(axis=-1)
         self._sum["effort"][ids] += (record.action[ids] ** 2).sum(axis=(-1, -2)) * dt
         self._sum["time"][ids] += dt
         self._sum["count"][ids] += 1

@@ -18,7 +18,7 @@ import numpy as np
 from numba import prange
 
 from ._jit import jit, jit_parallel, pick
-from .disturbances import STREAM_SENSE_OBSTACLE, STREAM_SENSE_ROBOT, sensed_offset, visible
+from .disturbances import STREAM_SENSE_OBSTACLE, STREAM_SENSE_ROBOT, sense
 from .dynamics import saturate as _clip
 from .dynamics import to_body
 from .potential import gamma_term
@@ -277,12 +277,25 @@ def _obs_kernel(
             # the sensing range is an empty slot, what is in it is seen with the env's noise
             at, q = off[_OBST], 0
             for m in _nearest(obst[b], m_count, x, y, -1, k_obs):
-                ox, oy = obst[b, m, O_X] - x, obst[b, m, O_Y] - y
-                seen = m >= 0 and visible(math.sqrt(ox * ox + oy * oy), obst[b, m, O_R], sense_range)
+                seen, sx, sy = False, 0.0, 0.0
+                if m >= 0:
+                    ox, oy = obst[b, m, O_X] - x, obst[b, m, O_Y] - y
+                    seen, sx, sy = sense(
+                        keys[b],
+                        steps[b],
+                        i,
+                        m,
+                        STREAM_SENSE_OBSTACLE,
+                        sigma,
+                        sense_range,
+                        ox,
+                        oy,
+                        obst[b, m, O_R],
+                        np.inf,
+                    )
                 if seen:
-                    ex, ey = sensed_offset(keys[b], steps[b], i, m, STREAM_SENSE_OBSTACLE, sigma)
                     r, R = obst[b, m, O_R] + infl, obst[b, m, O_BIG_R] + infl
-                    _neighbour(o, at, c, s, ox + ex, oy + ey, r, R, gamma_cap)
+                    _neighbour(o, at, c, s, sx, sy, r, R, gamma_cap)
                 else:
                     o[at : at + NEIGHBOUR_SIZE] = 0.0
                 if off[_OVEL] >= 0:
@@ -294,11 +307,24 @@ def _obs_kernel(
             rr, rR = params[b, P_ROBOT_R] + infl, params[b, P_ROBOT_BIG_R] + infl
             at, q = off[_ROB], 0
             for j in _nearest(pose[b], n, x, y, i, k_rob):
-                ox, oy = pose[b, j, X] - x, pose[b, j, Y] - y
-                seen = j >= 0 and visible(math.sqrt(ox * ox + oy * oy), params[b, P_ROBOT_R], sense_range)
+                seen, sx, sy = False, 0.0, 0.0
+                if j >= 0:
+                    ox, oy = pose[b, j, X] - x, pose[b, j, Y] - y
+                    seen, sx, sy = sense(
+                        keys[b],
+                        steps[b],
+                        i,
+                        j,
+                        STREAM_SENSE_ROBOT,
+                        sigma,
+                        sense_range,
+                        ox,
+                        oy,
+                        params[b, P_ROBOT_R],
+                        np.inf,
+                    )
                 if seen:
-                    ex, ey = sensed_offset(keys[b], steps[b], i, j, STREAM_SENSE_ROBOT, sigma)
-                    _neighbour(o, at, c, s, ox + ex, oy + ey, rr, rR, gamma_cap)
+                    _neighbour(o, at, c, s, sx, sy, rr, rR, gamma_cap)
                 else:
                     o[at : at + NEIGHBOUR_SIZE] = 0.0
                 if off[_RFAIL] >= 0:

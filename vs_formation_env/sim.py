@@ -31,9 +31,8 @@ from .disturbances import (
     STREAM_SENSE_OBSTACLE,
     STREAM_SENSE_ROBOT,
     obstacle_state,
-    sensed_offset,
+    sense,
     stream_pair,
-    visible,
 )
 from .dynamics import arc_step, saturate, to_body, wrap_angle, wrap_angles
 from .formation import LAW_CODES, centre_frame, formation_error_term, path_rate, place_holder
@@ -129,6 +128,12 @@ NOISE_STREAM = 0x5E5E
 
 
 @jit
+def _has_failed(p, fail_t, b, i, t):
+    """Whether robot ``i`` of env ``b`` has failed at time ``t`` (to within ``FAIL_TOL``)."""
+    return p[P_FAILURES] != 0.0 and t >= fail_t[b, i] - FAIL_TOL
+
+
+@jit
 def _move_obstacles(b, t, motion, obst, nobst):
     """Env ``b``'s obstacle table at time ``t`` from its motion table (:mod:`.disturbances`)."""
     for m in range(nobst[b]):
@@ -137,6 +142,14 @@ def _move_obstacles(b, t, motion, obst, nobst):
             row[M_X], row[M_Y], row[M_VX], row[M_VY], row[M_AX], row[M_AY], row[M_OMEGA], row[M_PHASE], t
         )
         obst[b, m, O_X], obst[b, m, O_Y], obst[b, m, O_VX], obst[b, m, O_VY] = x, y, vx, vy
+
+
+@jit
+def _sensed_push(sx, sy, r, R):
+    """The gradient of Gamma (eq. 7) at a robot that senses an obstacle at ``(sx, sy)`` from it, and
+    whether it is inside the detection radius ``R`` (eta, eq. 11)."""
+    _, gx, gy = gamma_term(-sx, -sy, r, R)
+    return gx, gy, sx * sx + sy * sy <= R * R
 
 
 @jit
@@ -150,33 +163,27 @@ def _sensed_gradient(b, step, pose, obst, nobst, key, p, rec):
     for i in range(n):
         xi, yi = pose[b, i, X], pose[b, i, Y]
         gx_sum, gy_sum, eta = 0.0, 0.0, 0.0
-        for m in range(nobst[b]):
-            dx, dy = xi - obst[b, m, O_X], yi - obst[b, m, O_Y]
-            d = math.sqrt(dx * dx + dy * dy)
-            if not visible(d, obst[b, m, O_R], rng) or d > obst[b, m, O_BIG_R] + infl + reach:
-                continue  # unseen, or seen but certainly outside its detection radius
-            ex, ey = sensed_offset(key[b], step, i, m, STREAM_SENSE_OBSTACLE, sigma)
-            dx, dy = dx - ex, dy - ey
+        for m in range(nobst[b]):  # nothing farther than R + reach can push, so it needs no draw
             R_eff = obst[b, m, O_BIG_R] + infl
-            g, gx, gy = gamma_term(dx, dy, obst[b, m, O_R] + infl, R_eff)
-            gx_sum += gx
-            gy_sum += gy
-            if dx * dx + dy * dy <= R_eff * R_eff:
-                eta = 1.0
+            rx, ry = obst[b, m, O_X] - xi, obst[b, m, O_Y] - yi
+            seen, sx, sy = sense(
+                key[b], step, i, m, STREAM_SENSE_OBSTACLE, sigma, rng, rx, ry, obst[b, m, O_R], R_eff + reach
+            )
+            if seen:
+                gx, gy, inside = _sensed_push(sx, sy, obst[b, m, O_R] + infl, R_eff)
+                gx_sum += gx
+                gy_sum += gy
+                eta = 1.0 if inside else eta
         for j in range(n):
             if j == i:
                 continue
-            dx, dy = xi - pose[b, j, X], yi - pose[b, j, Y]
-            d = math.sqrt(dx * dx + dy * dy)
-            if not visible(d, p[P_ROBOT_R], rng) or d > rR + reach:
-                continue
-            ex, ey = sensed_offset(key[b], step, i, j, STREAM_SENSE_ROBOT, sigma)
-            dx, dy = dx - ex, dy - ey
-            g, gx, gy = gamma_term(dx, dy, rr, rR)
-            gx_sum += gx
-            gy_sum += gy
-            if dx * dx + dy * dy <= rR * rR:
-                eta = 1.0
+            rx, ry = pose[b, j, X] - xi, pose[b, j, Y] - yi
+            seen, sx, sy = sense(key[b], step, i, j, STREAM_SENSE_ROBOT, sigma, rng, rx, ry, p[P_ROBOT_R], rR + reach)
+            if seen:
+                gx, gy, inside = _sensed_push(sx, sy, rr, rR)
+                gx_sum += gx
+                gy_sum += gy
+                eta = 1.0 if inside else eta
         rec[b, i, R_GX], rec[b, i, R_GY], rec[b, i, R_ETA] = gx_sum, gy_sum, eta
 
 
@@ -289,7 +296,7 @@ def _evaluate_env(b, t, step, pose, s_arr, tab, nseg, offsets, obst, nobst, moti
     for i in range(n):
         g_obs = _obstacle_terms(b, i, pose, obst, nobst, p, rec)
         v_i, e_i = _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, rec)
-        failed = p[P_FAILURES] != 0.0 and t >= fail_t[b, i] - FAIL_TOL
+        failed = _has_failed(p, fail_t, b, i, t)
         rec[b, i, R_FAILED] = 1.0 if failed else 0.0
         if not failed:
             F += g_obs + rec[b, i, R_GAMMA_ROB]
@@ -342,7 +349,7 @@ def _actuate(b, t, step, p, fail_t, key, queue, applied):
         if p[P_ACT_ADD] != 0.0:
             e1, e2 = stream_pair(key[b], step, i, STREAM_ACT_ADD, 0)
             v, w = v + p[P_ACT_ADD] * vmax * e1, w + p[P_ACT_ADD] * wmax * e2
-        if p[P_FAILURES] != 0.0 and t >= fail_t[b, i] - FAIL_TOL:
+        if _has_failed(p, fail_t, b, i, t):
             v, w = 0.0, 0.0
         applied[b, i, 0], applied[b, i, 1] = saturate(v, vmax), saturate(w, wmax)
 
