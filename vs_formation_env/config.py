@@ -38,10 +38,16 @@ LAW_FORMS = ("normalised", "literal")
 COLLISION_MODELS = ("paper", "body")
 
 
+#: Up to this many entries, :func:`all_finite` sums a Python list (a third of ``ndarray.sum``'s
+#: fixed cost, which dominates for one env's actions).
+SMALL_ARRAY = 64
+
+
 def all_finite(a: np.ndarray) -> bool:
     """Whether every entry of the float array ``a`` is finite. The sum is the cheap test (it is
     finite when every entry is, unless it overflows); only a non-finite sum looks at each entry."""
-    return math.isfinite(a.sum()) or bool(np.isfinite(a).all())
+    total = sum(a.ravel().tolist()) if a.size <= SMALL_ARRAY else a.sum()
+    return math.isfinite(total) or bool(np.isfinite(a).all())
 
 
 def check_number(

@@ -328,13 +328,9 @@ class _BatchedPolicy:
             raise RuntimeError("reset the simulator before asking for actions")
         if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
             raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
-        ids = self._ids
-        count = _stale(sim.epochs, sim.steps, self._stamp, ids)
+        count = _restamp(sim.epochs, sim.steps, self._stamp, self._ids)
         if count:
-            ids = ids[:count]
-            self._compute(sim, ids)
-            self._stamp[ids, 0] = sim.epochs[ids]
-            self._stamp[ids, 1] = sim.steps[ids]
+            self._compute(sim, self._ids[:count])
         return self._action.copy()
 
     def _allocate(self, shape) -> None:
@@ -348,11 +344,13 @@ class _BatchedPolicy:
 
 
 @jit
-def _stale(epochs, steps, stamp, out) -> int:
-    """Write the envs whose ``(epoch, step)`` differs from their stamp into ``out``; their count."""
+def _restamp(epochs, steps, stamp, out) -> int:
+    """Write the envs whose ``(epoch, step)`` differs from their stamp into ``out``, stamp them
+    with it (their actions are computed next), and return their count."""
     count = 0
     for b in range(epochs.shape[0]):
         if epochs[b] != stamp[b, 0] or steps[b] != stamp[b, 1]:
+            stamp[b, 0], stamp[b, 1] = epochs[b], steps[b]
             out[count] = b
             count += 1
     return count

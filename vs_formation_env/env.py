@@ -10,7 +10,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from .config import Scenario, check_choice
+from .config import Scenario, all_finite, check_choice
 from .record import (
     R_CLEAR_OBS,
     R_CLEAR_ROB,
@@ -30,9 +30,6 @@ from .task import EnvOptions, FormationCore, split_overrides, team_info
 STATE_POS_RANGE = 1000.0
 #: Keys of ``reset(options=...)``: ``poses``, an ``(N, 3)`` array of start poses (x, y, theta).
 RESET_OPTIONS = ("poses",)
-
-#: record columns read into each robot's info, in this order
-_INFO_COLUMNS = [R_GAMMA_OBS, R_GAMMA_ROB, R_E, R_CLEAR_OBS, R_CLEAR_ROB]
 
 
 class FormationParallelEnv(DrawsFrames, ParallelEnv):
@@ -119,6 +116,7 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         sc = self.core.sim.scenarios[0]
         self.possible_agents = [f"robot_{i}" for i in range(sc.n_robots)]
         self.agents: list[str] = []
+        self._live: frozenset[str] = frozenset()
         lo, hi = self.options.layout.bounds(sc.v_max, sc.w_max)
         self._obs_space = spaces.Box(lo, hi, dtype=np.float32)
         if self.options.action_mode == "residual":
@@ -160,6 +158,7 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
                 poses = np.asarray(poses, dtype=np.float64)[None]
         rec = self.core.reset(seed=seed, poses=poses)
         self.agents = list(self.possible_agents)
+        self._live = frozenset(self.agents)  # what step's action dict must name
         self._done = False
         if self.render_mode == "human":
             self.render()
@@ -193,7 +192,7 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
     def _check_actions(self, actions) -> np.ndarray:
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
-        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+        if actions.keys() != self._live:
             missing = [a for a in self.agents if a not in actions]
             unknown = [a for a in actions if a not in self.agents]
             raise ValueError(
@@ -208,7 +207,7 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
                 shape = np.shape(actions[a])
                 if shape != (2,):
                     raise ValueError(f"action of {a} must have shape (2,), got {shape}")
-        if not np.isfinite(out).all():
+        if not all_finite(out):
             bad = [a for i, a in enumerate(self.agents) if not np.isfinite(out[i]).all()]
             raise ValueError(f"action of {bad[0]} must be finite, got {out[self.agents.index(bad[0])].tolist()}")
         return out
@@ -226,22 +225,22 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         pose = rec.pose[0].copy()
         ref = self.core.c1.reference[0, :, :3].copy()
         desired, xi = robot[:, R_XD : R_THD + 1].copy(), robot[:, R_XI_X : R_XI_TH + 1].copy()
-        rows = robot[:, _INFO_COLUMNS].tolist()  # one conversion for every scalar of every robot
+        rows = robot.tolist()  # one conversion of every scalar (cheaper than picking the columns first)
         hit = rec.collided[0].tolist()
         return {
             a: {
                 "pose": pose[i],
                 "desired_pose": desired[i],
                 "reference_pose": ref[i],
-                "gamma": rows[i][0] + rows[i][1],
+                "gamma": row[R_GAMMA_OBS] + row[R_GAMMA_ROB],
                 "formation_error": xi[i],
-                "tracking_term": rows[i][2],
-                "obstacle_clearance": rows[i][3],
-                "robot_clearance": rows[i][4],
+                "tracking_term": row[R_E],
+                "obstacle_clearance": row[R_CLEAR_OBS],
+                "robot_clearance": row[R_CLEAR_ROB],
                 "collided": hit[i],
                 **team,
             }
-            for i, a in enumerate(self.possible_agents)
+            for i, (a, row) in enumerate(zip(self.possible_agents, rows, strict=True))
         }
 
     def baseline_actions(self) -> dict:

@@ -480,6 +480,13 @@ def scenario_params(sc: Scenario) -> np.ndarray:
 RECYCLE_MIN_BATCH = 64
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (which stays writable)."""
+    view = a.view()
+    view.setflags(write=False)
+    return view
+
+
 def _holders(rec: StepRecord) -> tuple:
     """Reference counts of a record and of its arrays (compared with a calibrated probe's)."""
     return (sys.getrefcount(rec),) + tuple(sys.getrefcount(a) for a in rec.arrays())
@@ -535,6 +542,7 @@ class FormationSim:
         self._fail_t = np.full((B, N), np.inf)
         self._queue = np.zeros((B, first.actuation_delay + 1, N, 2))  # the delayed commands
         self._keys = np.zeros(B, dtype=np.uint64)  # each env's noise key (drawn at reset)
+        self._obstacle_views = self._key_view = None  # read-only views, made on first use
         self._noise_rngs = [np.random.default_rng([b, NOISE_STREAM]) for b in range(B)]
         self._offsets = np.zeros((B, N, 2))
         self.params = np.zeros((B, N_PARAMS))
@@ -803,10 +811,10 @@ class FormationSim:
         """``(obstacles, counts)``: ``(B, M_max, 6)`` rows ``O_X, O_Y, O_R, O_BIG_R, O_VX, O_VY`` at
         the current time (zero-padded) and ``(B,)`` how many rows of each env are real. Read-only
         views for kernels."""
-        obst, count = self._obst.view(), self._nobst.view()
-        obst.setflags(write=False)
-        count.setflags(write=False)
-        return obst, count
+        views = self._obstacle_views
+        if views is None or views[0].base is not self._obst:  # made once, again if the table grew
+            views = self._obstacle_views = (_read_only(self._obst), _read_only(self._nobst))
+        return views
 
     def obstacles(self, b: int) -> np.ndarray:
         """Obstacles of env ``b`` now, as ``(M, 4)`` rows ``(x, y, r, R)``."""
@@ -816,9 +824,9 @@ class FormationSim:
     def noise_keys(self) -> np.ndarray:
         """``(B,)`` uint64: each env's key of the sensing and actuation noise, drawn at reset from a
         generator of its own (read-only view)."""
-        keys = self._keys.view()
-        keys.setflags(write=False)
-        return keys
+        if self._key_view is None:
+            self._key_view = _read_only(self._keys)
+        return self._key_view
 
     @property
     def failure_times(self) -> np.ndarray:

@@ -72,10 +72,9 @@ _TEAM_COLUMNS = (T_FOBJ, T_V, T_F, T_S, T_SDOT)
 def team_info(rec: StepRecord, b: int) -> dict:
     """The :data:`TEAM_INFO_KEYS` of env ``b`` of a step record, as Python numbers."""
     row = rec.team[b].tolist()
-    out = {k: row[c] for k, c in zip(TEAM_INFO_KEYS, _TEAM_COLUMNS, strict=False)}
-    out["team_t"] = float(rec.t[b])
-    out["team_at_end"] = row[T_AT_END] != 0.0
-    return out
+    values = [row[c] for c in _TEAM_COLUMNS]
+    values += (rec.t.item(b), row[T_AT_END] != 0.0)  # team_t, team_at_end
+    return dict(zip(TEAM_INFO_KEYS, values, strict=True))
 
 
 #: The range of each numeric :class:`EnvOptions` weight, ``name: (low, high, low excluded)``:
