@@ -42,7 +42,7 @@ OUTPUT_NAMES = {
     "results.png",
 }
 #: folders that hold run outputs, and placeholders
-OUTPUT_PREFIXES = ("runs/", "results/", "path/to/", "DIR/", "RUN/", "<", "/tmp/", "$", "out/", "checkpoints/")
+OUTPUT_PREFIXES = ("runs/", "results/", "path/to/", "DIR/", "RUN/", "<", "/tmp/", "$", "out/", "checkpoints/", "eval/")
 REFERENCE = re.compile(r"(?<![\w<>$*{])((?:[\w.-]+/)*[\w.-]*[A-Za-z_][\w-]*\.(?:md|py|toml|png|gif|json|cff|npz))\b")
 
 

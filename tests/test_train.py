@@ -366,3 +366,62 @@ def test_train_evaluate_takes_a_run_folder_as_the_model(tmp_path, capsys):
     args = ["--model", str(run), "--out", str(tmp_path / "ev"), "--seeds", "1000000", "--no-figures", "--quiet"]
     assert train_evaluate.main(args) == 0
     assert (tmp_path / "ev" / "results.json").exists()
+
+
+def _evaluation(out, steps, f_obj, collisions=0, unfinished=0, c1_unfinished=1, weights=True):
+    """An ``eval/step_<steps>/`` folder as a periodic evaluation leaves it, with hand-set verdicts."""
+    folder = out / "eval" / f"step_{steps}"
+    folder.mkdir(parents=True)
+    comparison = {
+        "policy": "model",
+        "baseline": "c1",
+        "collision_runs": {"policy": collisions, "baseline": 0},
+        "unfinished_runs": {"policy": unfinished, "baseline": c1_unfinished},
+        "metrics": {"f_obj_integral": {"mean": f_obj, "baseline_mean": 100.0, "ratio_of_means": f_obj / 100.0}},
+    }
+    results = {"config": {"model_steps": steps}, "comparisons": [comparison]}
+    (folder / "results.json").write_text(json.dumps(results))
+    if weights:
+        (folder / "model.zip").write_bytes(b"weights")
+
+
+def test_selection_takes_the_lowest_passing_mean_on_the_validation_seeds(tmp_path):
+    args = residual_ppo.Args(out=str(tmp_path), eval_seeds=10)
+    _evaluation(tmp_path, 100, 60.0)
+    _evaluation(tmp_path, 200, 40.0, collisions=1)  # lower, but a run collided
+    _evaluation(tmp_path, 300, 45.0, unfinished=2)  # lower, but more unfinished runs than C1's 1
+    _evaluation(tmp_path, 400, 50.0)  # the lowest that passes
+    _evaluation(tmp_path, 500, 10.0)  # after the steps considered (a later part of a resumed run)
+    _evaluation(tmp_path, 450, 5.0, weights=False)  # results without the weights: not a candidate
+    sel = residual_ppo.select_model(args, 450)
+    assert sel["chosen"] == os.path.join("eval", "step_400", "model.zip") and sel["chosen_steps"] == 400
+    assert [c["steps"] for c in sel["candidates"]] == [100, 200, 300, 400]
+    assert [c["passes"] for c in sel["candidates"]] == [True, False, False, True]
+    assert sel["validation_seeds"] == [2000000, 2000009]
+    assert json.loads((tmp_path / "eval" / "selection.json").read_text()) == sel
+    # nothing passes: the final weights
+    args = residual_ppo.Args(out=str(tmp_path / "none"))
+    _evaluation(tmp_path / "none", 100, 1.0, collisions=3)
+    sel = residual_ppo.select_model(args, 100)
+    assert sel["chosen"] == os.path.join("checkpoints", "last.zip") and sel["chosen_steps"] == 100
+
+
+def test_a_selecting_run_ships_the_chosen_weights_and_tests_them(tmp_path, capsys):
+    out = tmp_path / "run"
+    flags = [f for f in SMALL if f not in ("--eval-freq", "0")]
+    code = residual_ppo.main(
+        flags + ["--total-timesteps", "1200", "--eval-freq", "400", "--eval-seeds", "2", "--out", str(out)]
+    )
+    assert code == 0
+    sel = json.loads((out / "eval" / "selection.json").read_text())
+    steps = [c["steps"] for c in sel["candidates"]]  # every 400 agent-steps, at the next whole vec step
+    assert len(steps) == 3 and 400 <= steps[0] < 406 and steps[-1] == 1200  # the final weights are one too
+    chosen = load_model(str(out / sel["chosen"]))
+    shipped = load_model(str(out / "model.zip"))
+    assert shipped.num_timesteps == sel["chosen_steps"]
+    for a, b in zip(chosen.policy.parameters(), shipped.policy.parameters(), strict=True):
+        assert np.array_equal(a.detach().numpy(), b.detach().numpy())
+    assert load_model(str(out / "checkpoints" / "last.zip")).num_timesteps == 1200
+    final = json.loads((out / "eval_final" / "results.json").read_text())
+    assert final["config"]["model_steps"] == sel["chosen_steps"] and final["config"]["split"] == "test"
+    assert f"model.zip: {sel['chosen']}" in capsys.readouterr().err

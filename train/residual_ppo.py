@@ -10,9 +10,11 @@ small standard deviation, so training starts from the paper's controller. Writes
 ``--out``: ``config.json``, ``checkpoints/`` (every ``--checkpoint-freq`` steps, ``last.zip``
 always; written atomically), TensorBoard logs in ``tb/`` (SB3's and ours:
 ``formation/f_obj_integral``, ``formation/collisions``, ``formation/completed``),
-``eval/`` (periodic evaluations on validation seeds against C1: for choosing a checkpoint), and at the end
-``model.zip`` with ``eval_final/`` beside it. Ctrl-C and SIGTERM save ``checkpoints/last.zip`` first (as
-does an error after the first update). An ``--out`` that holds a run is refused without ``--resume``
+``eval/`` (periodic evaluations on validation seeds against C1, each with the weights it
+evaluated), and at the end ``model.zip`` (the evaluated weights chosen on the validation seeds,
+``--select``; the final weights are ``checkpoints/last.zip``) with ``eval_final/`` (its evaluation
+on the test seeds) beside it. Ctrl-C and SIGTERM save ``checkpoints/last.zip`` first (as does an
+error after the first update). An ``--out`` that holds a run is refused without ``--resume``
 (which refuses changed flags) or ``--force``.
 
 SB3 checkpoints are pickles inside zip files: load only checkpoints you trust.
@@ -26,6 +28,7 @@ import importlib.util
 import json
 import math
 import os
+import shutil
 import signal
 import sys
 import time
@@ -110,10 +113,16 @@ class Args:
     """Seed of PPO and of the training envs."""
     checkpoint_freq: int = 100_000
     """Agent-steps between checkpoints."""
-    eval_freq: int = 1_000_000
-    """Agent-steps between evaluations on validation seeds (0: none; the final evaluation is then skipped too)."""
-    eval_seeds: int = 5
+    eval_freq: int = 500_000
+    """Agent-steps between evaluations on validation seeds (0: none; the final evaluation on the test
+    seeds is then skipped too, and so is ``--select``)."""
+    eval_seeds: int = 100
     """How many of the validation seeds (2000000-) each periodic evaluation uses (never the test seeds)."""
+    select: bool = True
+    """Make ``model.zip`` the evaluated weights (each periodic evaluation's, and the final ones) that
+    pass on the validation seeds (no collision run, no more unfinished runs than C1) with the lowest
+    mean F_obj integral, instead of the final weights (``checkpoints/last.zip``); ``eval/selection.json``
+    says which and why. Needs ``--eval-freq``."""
     out: str = "runs/residual_ppo"
     """Output folder."""
     resume: bool = False
@@ -171,6 +180,7 @@ RESUMABLE = frozenset(
         "checkpoint_freq",
         "eval_freq",
         "eval_seeds",
+        "select",
         "torch_threads",
     }
 )
@@ -352,14 +362,7 @@ def callbacks(a: Args):
                 self._progress_line()
             if a.eval_freq and self.num_timesteps - self.last_eval >= a.eval_freq:
                 self.last_eval = self.num_timesteps
-                evaluate_model(
-                    self.model,
-                    a,
-                    os.path.join(a.out, "eval", f"step_{self.num_timesteps}"),
-                    seeds=list(VALIDATION_SEEDS[: a.eval_seeds]),
-                    split="val",
-                    figures=False,
-                )
+                evaluate_on_validation(self.model, a)
             return True
 
         def _progress_line(self) -> None:
@@ -425,6 +428,65 @@ def evaluate_model(
     return run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline="c1")
 
 
+def evaluate_on_validation(model, a: Args) -> str:
+    """Evaluate ``model`` on the run's validation seeds into ``eval/step_<steps>/``, with the weights
+    evaluated beside the results (``model.zip``) so that :func:`select_model` can choose them."""
+    out = os.path.join(a.out, "eval", f"step_{model.num_timesteps}")
+    evaluate_model(model, a, out, seeds=list(VALIDATION_SEEDS[: a.eval_seeds]), split="val", figures=False)
+    save_atomic(model, os.path.join(out, "model.zip"))
+    return out
+
+
+def validation_verdict(results: dict) -> dict:
+    """What :func:`select_model` reads from one evaluation's ``results.json``: the model's mean F_obj
+    integral, its collision and unfinished runs against C1's on the same seeds, and whether it passes
+    (no collision run, no more unfinished runs than C1)."""
+    comp = next(c for c in results["comparisons"] if c["policy"] == "model" and c["baseline"] == "c1")
+    f = comp["metrics"]["f_obj_integral"]
+    collisions, unfinished = comp["collision_runs"]["policy"], comp["unfinished_runs"]
+    return {
+        "steps": results["config"]["model_steps"],
+        "f_obj_mean": f["mean"],
+        "c1_f_obj_mean": f["baseline_mean"],
+        "ratio_of_means": f["ratio_of_means"],
+        "collision_runs": collisions,
+        "unfinished_runs": unfinished["policy"],
+        "c1_unfinished_runs": unfinished["baseline"],
+        "passes": collisions == 0 and unfinished["policy"] <= unfinished["baseline"],
+    }
+
+
+def select_model(a: Args, steps: int) -> dict:
+    """Choose ``model.zip`` among the run's validation evaluations up to ``steps`` agent-steps
+    (see ``--select``): the passing one with the lowest mean F_obj integral, or the final weights
+    when none passes. Reads only ``eval/``, so a resumed run chooses among all of its evaluations.
+    Writes ``eval/selection.json`` and returns it."""
+    root = os.path.join(a.out, "eval")
+    candidates = []
+    for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+        folder = os.path.join(root, name)
+        results, weights = os.path.join(folder, "results.json"), os.path.join(folder, "model.zip")
+        if not (os.path.isfile(results) and os.path.isfile(weights)):
+            continue
+        with open(results, encoding="utf-8") as fh:
+            verdict = validation_verdict(json.load(fh))
+        if verdict["steps"] <= steps:
+            candidates.append({**verdict, "weights": os.path.relpath(weights, a.out)})
+    candidates.sort(key=lambda c: c["steps"])
+    passing = [c for c in candidates if c["passes"]]
+    chosen = min(passing, key=lambda c: c["f_obj_mean"]) if passing else None
+    selection = {
+        "rule": "lowest mean F_obj integral on the validation seeds among evaluations with no collision run "
+        "and no more unfinished runs than C1; the final weights if none passes",
+        "validation_seeds": [VALIDATION_SEEDS[0], VALIDATION_SEEDS[a.eval_seeds - 1]],
+        "chosen": chosen["weights"] if chosen else os.path.join("checkpoints", "last.zip"),
+        "chosen_steps": chosen["steps"] if chosen else steps,
+        "candidates": candidates,
+    }
+    write_json(os.path.join(root, "selection.json"), selection)
+    return selection
+
+
 class Terminated(Exception):
     """SIGTERM during training: saved like Ctrl-C (``train.rllib_ppo`` handles it the same way)."""
 
@@ -441,6 +503,8 @@ def train(a: Args) -> int:
     check_out(a)
     torch.set_num_threads(a.torch_threads)
     os.makedirs(a.out, exist_ok=True)
+    if not a.resume and os.path.isdir(os.path.join(a.out, "eval")):  # --force: no stale candidates for --select
+        shutil.rmtree(os.path.join(a.out, "eval"))
     ckpt = os.path.join(a.out, "checkpoints", "last.zip")
     venv = make_venv(a)
     if a.resume:
@@ -475,11 +539,23 @@ def train(a: Args) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     wall = time.perf_counter() - t0
+    trained = int(model.num_timesteps)
     save_atomic(model, ckpt)
+    if a.eval_freq and a.select:
+        if not os.path.isfile(os.path.join(a.out, "eval", f"step_{trained}", "model.zip")):
+            evaluate_on_validation(model, a)  # the final weights are a candidate too
+        selection = select_model(a, trained)
+        print(
+            f"model.zip: {selection['chosen']} ({selection['chosen_steps']} steps), chosen on the validation "
+            f"seeds (eval/selection.json)",
+            file=sys.stderr,
+            flush=True,
+        )
+        model = load_model(os.path.join(a.out, selection["chosen"]), device="cpu")
     save_atomic(model, os.path.join(a.out, "model.zip"))
     if a.eval_freq:
         print(
-            f"trained to {model.num_timesteps} steps; final evaluation on {len(TEST_SEEDS)} test seeds ...",
+            f"trained to {trained} steps; final evaluation on {len(TEST_SEEDS)} test seeds ...",
             file=sys.stderr,
             flush=True,
         )
@@ -493,13 +569,14 @@ def train(a: Args) -> int:
     write_json(
         os.path.join(a.out, "train_summary.json"),
         {
-            "steps": int(model.num_timesteps),
+            "steps": trained,
+            "model_steps": int(model.num_timesteps),
             "wall_clock_s": wall,
-            "agent_steps_per_s": (model.num_timesteps - start) / wall if wall > 0 else None,
+            "agent_steps_per_s": (trained - start) / wall if wall > 0 else None,
             "eval_runs": len(runs),
         },
     )
-    print(f"trained to {model.num_timesteps} steps in {wall:.0f} s; wrote {a.out}/model.zip")
+    print(f"trained to {trained} steps in {wall:.0f} s; wrote {a.out}/model.zip ({int(model.num_timesteps)} steps)")
     return 0
 
 
