@@ -120,3 +120,51 @@ def test_the_variants_of_a_paper_set_have_names_of_their_own():
     names = [get_scenario(n).name for n in ("paper_set2", "paper_set2_p1", "paper_set2_p2", "paper_set2_k10")]
     assert names == ["paper_set2", "paper_set2_p1", "paper_set2_p2", "paper_set2_k10"]
     assert get_scenario("paper_set2_p2").obstacles == get_scenario("paper_set2").obstacles
+
+
+def test_field_mixture_draws_each_pool_by_its_weight_and_follows_new_weights():
+    import pickle
+
+    from vs_formation_env.scenarios import FieldMixture
+
+    hard = [11, 22, 33]
+    mix = FieldMixture([("easy", None), ("medium", hard)], [1.0, 3.0], dt=0.02)
+    rng = np.random.default_rng(5)
+    drawn = [mix(rng) for _ in range(400)]
+    from_hard = [sc for sc in drawn if sc.meta["level"] == "medium"]
+    assert abs(len(from_hard) / 400 - 0.75) < 0.07  # binomial sd 0.022
+    assert {sc.meta["seed"] for sc in from_hard} == set(hard)
+    assert all(sc.dt == 0.02 for sc in drawn)  # the overrides reach every field
+    easy = [sc for sc in drawn if sc.meta["level"] == "easy"]
+    assert len({sc.meta["seed"] for sc in easy}) == len(easy)  # the whole split: no repeats in ~100 draws
+    last = drawn[-1]
+    assert last.to_dict() == random_field(last.meta["level"], last.meta["seed"], "train", dt=0.02).to_dict()
+    mix.weights = [0.0, 1.0]
+    assert all(mix(rng).meta["level"] == "medium" for _ in range(50))
+    again = pickle.loads(pickle.dumps(mix))
+    assert (
+        again.weights == (0.0, 1.0)
+        and again(np.random.default_rng(1)).to_dict() == mix(np.random.default_rng(1)).to_dict()
+    )
+    sim = FormationSim(mix, n_envs=3)  # a simulator source like any other
+    assert {sc.meta["seed"] for sc in sim.scenarios} <= set(hard)
+
+
+@pytest.mark.parametrize(
+    "pools, weights, message",
+    [
+        ([], [], "pools must name at least one"),
+        ([("medium", None), ("hard", None)], [1, 1], "same number of robots"),
+        ([("medium", [1_000_000])], [1], "seeds must be an integer in \\[0, 999999\\]"),
+        ([("medium", [])], [1], "must not be empty"),
+        ([("medium", None)], [0], "not all zero"),
+        ([("medium", None)], [-1], "weights must be a finite number in \\[0.0, inf\\]"),
+        ([("medium", None)], [1, 1], "weights must be 1 non-negative numbers"),
+        ([("mediun", None)], [1], "level"),
+    ],
+)
+def test_field_mixture_rejects_bad_pools_and_weights(pools, weights, message):
+    from vs_formation_env.scenarios import FieldMixture
+
+    with pytest.raises(ValueError, match=message):
+        FieldMixture(pools, weights)

@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 
 import numpy as np
 import pytest
@@ -197,6 +198,12 @@ def test_resume_refuses_changed_flags_and_a_run_is_not_overwritten(tmp_path, cap
         (["--net-arch", "0"], "--net-arch must be one or more layer sizes >= 1"),
         (["--residual-scale=-1"], "residual_scale must be"),
         (["--eval-seeds", "101"], "--eval-seeds must be at most 100"),
+        (["--hard-fraction", "1.5"], "--hard-fraction must be a number in [0, 1]"),
+        (["--hard-pool", "0"], "--hard-pool must be in [1, 1000000]"),
+        (["--curriculum-steps", "0"], "--curriculum-steps must be >= 1"),
+        (["--curriculum", "hard"], "--curriculum 'hard' has 4 robots and the training level 'easy' 3"),
+        (["--curriculum", "eazy"], "--curriculum must be one of"),
+        (["--hard-fraction", "0.5", "--scenario", "paper_set1"], "need a random_<level>_train scenario"),
     ],
 )
 def test_bad_hyper_parameters_exit_2_before_anything_is_written(tmp_path, capsys, flags, message):
@@ -425,3 +432,45 @@ def test_a_selecting_run_ships_the_chosen_weights_and_tests_them(tmp_path, capsy
     final = json.loads((out / "eval_final" / "results.json").read_text())
     assert final["config"]["model_steps"] == sel["chosen_steps"] and final["config"]["split"] == "test"
     assert f"model.zip: {sel['chosen']}" in capsys.readouterr().err
+
+
+def test_curriculum_hands_over_linearly_and_hard_fields_keep_their_share():
+    a = residual_ppo.Args(curriculum="easy", curriculum_steps=1000, hard_fraction=0.25)
+    assert residual_ppo.mixture_weights(a, 0) == [1.0, 0.0, 0.0]
+    assert residual_ppo.mixture_weights(a, 500) == [0.5, 0.375, 0.125]
+    assert residual_ppo.mixture_weights(a, 5000) == [0.0, 0.75, 0.25]
+    assert residual_ppo.mixture_weights(residual_ppo.Args(hard_fraction=0.25), 0) == [0.75, 0.25]
+    assert residual_ppo.training_source(residual_ppo.Args()) == "random_medium_train"  # no mixture: as named
+    # the training envs start on the curriculum's level, and each rollout follows the schedule
+    a = residual_ppo.Args(scenario="random_medium_train", curriculum="easy", curriculum_steps=1000, n_envs=4)
+    venv, mix = residual_ppo.make_venv(a)
+    assert {sc.meta["level"] for sc in venv.venv.core.sim.scenarios} == {"easy"}
+    callback = residual_ppo.callbacks(a, mix)
+    callback.model = types.SimpleNamespace(num_timesteps=250)
+    callback._on_rollout_start()
+    assert mix.weights == (0.75, 0.25)
+
+
+def test_hard_fields_are_those_where_c1_struggles(tmp_path, capsys):
+    a = residual_ppo.Args(hard_fraction=0.5, hard_pool=40, out=str(tmp_path))
+    hard = residual_ppo.hard_seeds(a)
+    fields = [vfe.random_field("medium", k, "train") for k in range(40)]
+    metrics, _ = vfe.rollout(vfe.FormationSim(fields), vfe.C1Policy(), seed=list(range(40)))
+    struggles = [k for k, m in enumerate(metrics) if m["trapped_robots"] or not m["completed"] or m["collisions"]]
+    assert hard == struggles and 0 < len(hard) < 40
+    saved = json.loads((tmp_path / "hard_seeds.json").read_text())
+    assert saved["seeds"] == hard and saved["screened"] == [0, 39] and saved["level"] == "medium"
+    mix = residual_ppo.training_source(a)
+    assert mix.pools == [("medium", None), ("medium", tuple(hard))] and mix.weights == (0.5, 0.5)
+    assert f"{len(hard)} of 40 fields are hard" in capsys.readouterr().err
+
+
+def test_a_curriculum_run_with_hard_fields_trains_and_resumes(tmp_path):
+    out = str(tmp_path / "run")
+    flags = ["random_medium_train" if f == "random_easy_train" else f for f in SMALL]
+    flags += ["--curriculum", "easy", "--curriculum-steps", "600", "--hard-fraction", "0.5", "--hard-pool", "12"]
+    assert residual_ppo.main(flags + ["--total-timesteps", "1200", "--out", out]) == 0
+    hard = json.loads(open(os.path.join(out, "hard_seeds.json")).read())["seeds"]
+    assert residual_ppo.main(flags + ["--total-timesteps", "1800", "--out", out, "--resume"]) == 0
+    assert json.loads(open(os.path.join(out, "hard_seeds.json")).read())["seeds"] == hard  # read back, not redrawn
+    assert load_model(os.path.join(out, "checkpoints", "last.zip")).num_timesteps == 1800

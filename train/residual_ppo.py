@@ -36,8 +36,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vs_formation_env.config import check_choice
 from vs_formation_env.io import atomic_path, write_json
-from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS
+from vs_formation_env.scenarios import LEVELS, SPLITS, TEST_SEEDS, VALIDATION_SEEDS, FieldMixture, parse_random_name
 from vs_formation_env.task import EnvOptions
 
 from .policy import (
@@ -109,6 +110,19 @@ class Args:
     """Hidden layers of the policy and value networks."""
     critic_warmup_steps: int = 0
     """Agent-steps at the start during which only the critic learns (the actor is frozen)."""
+    hard_fraction: float = 0.0
+    """Share of training episodes (0: off) drawn from the training fields where C1 leaves a robot
+    trapped, the run unfinished or a collision: found once per run by running C1 on the first
+    ``--hard-pool`` seeds of the training split (``hard_seeds.json``). Needs a ``random_<level>_train``
+    scenario."""
+    hard_pool: int = 1000
+    """How many training seeds C1 is run on to find the hard fields of ``--hard-fraction``."""
+    curriculum: str = ""
+    """A level to start on (e.g. ``easy``; empty: off): its share of episodes falls linearly from 1 to 0
+    over ``--curriculum-steps``, and the training level's rises from 0 to 1. Both levels must have the
+    same number of robots. Needs a ``random_<level>_train`` scenario."""
+    curriculum_steps: int = 1_000_000
+    """Agent-steps over which ``--curriculum`` hands over to the training level."""
     seed: int = 0
     """Seed of PPO and of the training envs."""
     checkpoint_freq: int = 100_000
@@ -222,7 +236,92 @@ def check_args(a: Args) -> None:
     if a.eval_seeds > len(VALIDATION_SEEDS):
         raise ValueError(f"--eval-seeds must be at most {len(VALIDATION_SEEDS)}, got {a.eval_seeds}")
     check_training_scenario(a.scenario)
+    check_mixture(a)
     task_of(a)  # the task's own validation: residual scale and the other env options
+
+
+def check_mixture(a: Args) -> None:
+    """``--hard-fraction``, ``--hard-pool``, ``--curriculum`` and ``--curriculum-steps`` in range."""
+    if not (isinstance(a.hard_fraction, (int, float)) and 0.0 <= a.hard_fraction <= 1.0):
+        raise ValueError(f"--hard-fraction must be a number in [0, 1], got {a.hard_fraction!r}")
+    if not 1 <= a.hard_pool <= SPLITS["train"][1] - SPLITS["train"][0]:
+        raise ValueError(f"--hard-pool must be in [1, {SPLITS['train'][1] - SPLITS['train'][0]}], got {a.hard_pool}")
+    if a.curriculum_steps < 1:
+        raise ValueError(f"--curriculum-steps must be >= 1, got {a.curriculum_steps}")
+    if not (a.hard_fraction or a.curriculum):
+        return
+    suite = parse_random_name(a.scenario)
+    if suite is None or suite.seed is not None:
+        raise ValueError(
+            f"--hard-fraction and --curriculum need a random_<level>_train scenario, got --scenario {a.scenario!r}"
+        )
+    if a.curriculum:
+        check_choice("--curriculum", a.curriculum, tuple(LEVELS))
+        if LEVELS[a.curriculum].n_robots != LEVELS[suite.level].n_robots:
+            raise ValueError(
+                f"--curriculum {a.curriculum!r} has {LEVELS[a.curriculum].n_robots} robots and the training "
+                f"level {suite.level!r} {LEVELS[suite.level].n_robots}: a curriculum keeps the number of robots"
+            )
+
+
+def hard_seeds(a: Args) -> list[int]:
+    """The ``--hard-fraction`` fields: the first ``--hard-pool`` training seeds of the level on which
+    C1 leaves a robot trapped, the run unfinished or a collision. Found once (a batched C1 run) and
+    kept in ``<out>/hard_seeds.json``, which a resumed run reads back."""
+    from vs_formation_env import FormationSim, random_field, rollout
+    from vs_formation_env.controllers import C1Policy
+
+    path = os.path.join(a.out, "hard_seeds.json")
+    if a.resume and os.path.isfile(path):
+        with open(path, encoding="utf-8") as fh:
+            return list(json.load(fh)["seeds"])
+    level = parse_random_name(a.scenario).level
+    lo = SPLITS["train"][0]
+    seeds = list(range(lo, lo + a.hard_pool))
+    print(f"running C1 on {len(seeds)} training fields to find the hard ones ...", file=sys.stderr, flush=True)
+    overrides, _ = task_of(a)
+    sim = FormationSim([random_field(level, k, "train", **overrides) for k in seeds])
+    metrics, _ = rollout(sim, C1Policy(), seed=seeds)
+    hard = [
+        k for k, m in zip(seeds, metrics, strict=True) if m["trapped_robots"] or not m["completed"] or m["collisions"]
+    ]
+    if not hard:
+        raise ValueError(f"--hard-fraction: C1 struggles on none of the first {a.hard_pool} fields; raise --hard-pool")
+    write_json(
+        path,
+        {
+            "level": level,
+            "screened": [lo, lo + a.hard_pool - 1],
+            "rule": "C1 leaves a robot trapped, the run unfinished, or a collision",
+            "seeds": hard,
+        },
+    )
+    print(f"{len(hard)} of {len(seeds)} fields are hard (hard_seeds.json)", file=sys.stderr, flush=True)
+    return hard
+
+
+def mixture_weights(a: Args, steps: int) -> list[float]:
+    """The weights of :func:`training_source`'s pools after ``steps`` agent-steps: the curriculum
+    level (if any), the training level, its hard fields (if any)."""
+    handed = min(steps / a.curriculum_steps, 1.0) if a.curriculum else 1.0
+    weights = [1.0 - handed] if a.curriculum else []
+    weights.append(handed * (1.0 - a.hard_fraction))
+    if a.hard_fraction:
+        weights.append(handed * a.hard_fraction)
+    return weights
+
+
+def training_source(a: Args, steps: int = 0):
+    """What the training envs draw from: ``--scenario`` itself, or with ``--hard-fraction`` or
+    ``--curriculum`` a :class:`~vs_formation_env.scenarios.FieldMixture` of its level's pools."""
+    if not (a.hard_fraction or a.curriculum):
+        return a.scenario
+    level = parse_random_name(a.scenario).level
+    pools = ([(a.curriculum, None)] if a.curriculum else []) + [(level, None)]
+    if a.hard_fraction:
+        pools.append((level, hard_seeds(a)))
+    overrides, _ = task_of(a)
+    return FieldMixture(pools, mixture_weights(a, steps), "train", **overrides)
 
 
 def check_out(a: Args) -> None:
@@ -270,14 +369,17 @@ def run_config(a: Args) -> dict:
 
 
 def make_venv(a: Args):
+    """``(VecMonitor over the training FormationVecEnv, its FieldMixture or None)``."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from vs_formation_env.vector import FormationVecEnv
 
     overrides, options = task_of(a)
-    venv = FormationVecEnv(a.scenario, n_envs=a.n_envs, centralised=a.centralised, **overrides, **options.to_dict())
+    source = training_source(a)
+    kw = {} if isinstance(source, FieldMixture) else overrides  # a mixture carries the overrides itself
+    venv = FormationVecEnv(source, n_envs=a.n_envs, centralised=a.centralised, **kw, **options.to_dict())
     venv.seed(a.seed)
-    return VecMonitor(venv)
+    return VecMonitor(venv), source if isinstance(source, FieldMixture) else None
 
 
 def new_model(a: Args, venv):
@@ -317,7 +419,7 @@ def save_atomic(model, path: str) -> None:
             os.replace(produced, tmp)
 
 
-def callbacks(a: Args):
+def callbacks(a: Args, mixture: FieldMixture | None = None):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class FormationLog(BaseCallback):
@@ -329,6 +431,10 @@ def callbacks(a: Args):
             self.last_eval = 0
             self.frozen = False
             self.ended, self.f_sum, self.f_n = 0, 0.0, 0  # episodes since the last progress line
+
+        def _on_rollout_start(self) -> None:
+            if mixture is not None and a.curriculum:  # the curriculum hands over as training goes on
+                mixture.weights = mixture_weights(a, self.model.num_timesteps)  # self.num_timesteps lags here
 
         def _on_training_start(self) -> None:
             self.last_ckpt = self.last_eval = self.num_timesteps
@@ -506,7 +612,7 @@ def train(a: Args) -> int:
     if not a.resume and os.path.isdir(os.path.join(a.out, "eval")):  # --force: no stale candidates for --select
         shutil.rmtree(os.path.join(a.out, "eval"))
     ckpt = os.path.join(a.out, "checkpoints", "last.zip")
-    venv = make_venv(a)
+    venv, mixture = make_venv(a)
     if a.resume:
         model = load_model(ckpt, env=venv, device="cpu", tensorboard_log=os.path.join(a.out, "tb"))
         model.get_env().seed(resume_seed(a, model.num_timesteps))
@@ -521,7 +627,7 @@ def train(a: Args) -> int:
         if remaining > 0:
             model.learn(
                 remaining,
-                callback=callbacks(a),
+                callback=callbacks(a, mixture),
                 reset_num_timesteps=not a.resume,
                 progress_bar=a.progress_bar,
                 tb_log_name="ppo",

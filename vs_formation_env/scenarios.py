@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import paths
-from .config import Obstacle, Scenario, check_choice, check_int
+from .config import Obstacle, Scenario, check_choice, check_int, check_number
 
 try:  # Python >= 3.11
     import tomllib
@@ -267,6 +267,65 @@ class RandomFieldSampler:
 
     def __repr__(self) -> str:
         return f"RandomFieldSampler({self.level!r}, {self.split!r}, **{self.overrides!r})"
+
+
+class FieldMixture:
+    """A ``rng -> Scenario`` callable that draws each reset's field from one of several random-field
+    pools, picked by weight: for oversampling the fields where a controller struggles, and for a
+    curriculum over levels (change :attr:`weights` as training goes on; the next resets follow).
+
+    :param pools: ``(level, seeds)`` pairs of one split; ``seeds`` None is the whole split, else a
+        list of its seeds (e.g. the training fields where C1 left a robot trapped).
+    :param weights: one non-negative weight per pool, not all zero (relative: they need not sum to 1).
+
+    Every level must have the same number of robots (a simulator's N is fixed). A plain class, so
+    envs over it pickle.
+    """
+
+    def __init__(self, pools, weights, split: str = "train", **overrides):
+        self.split = check_choice("split", split, tuple(SPLITS))
+        self.lo, self.hi = SPLITS[split]
+        pools = list(pools)
+        if not pools:
+            raise ValueError("pools must name at least one (level, seeds) pool")
+        self.pools = []
+        for level, seeds in pools:
+            check_choice("level", level, tuple(LEVELS))
+            if seeds is not None:
+                seeds = tuple(check_int("seeds", v, low=self.lo, high=self.hi - 1) for v in seeds)
+                if not seeds:
+                    raise ValueError(f"the seeds of pool {level!r} must not be empty (None is the whole split)")
+            self.pools.append((level, seeds))
+        robots = {LEVELS[level].n_robots for level, _ in self.pools}
+        if len(robots) > 1:
+            raise ValueError(f"every level of a mixture must have the same number of robots, got {sorted(robots)}")
+        self.overrides = dict(overrides)
+        for level, _ in self.pools:
+            random_field(level, self.lo, split, **overrides)  # validate the overrides once, up front
+        self.weights = weights
+
+    @property
+    def weights(self) -> tuple[float, ...]:
+        """The pools' weights (settable: the next resets draw by the new ones)."""
+        return self._weights
+
+    @weights.setter
+    def weights(self, weights) -> None:
+        w = tuple(check_number("weights", v, low=0.0) for v in weights)
+        if len(w) != len(self.pools) or not any(w):
+            raise ValueError(f"weights must be {len(self.pools)} non-negative numbers, not all zero; got {w}")
+        self._weights = w
+        self._cumulative = np.cumsum(w) / sum(w)
+
+    def __call__(self, rng: np.random.Generator) -> Scenario:
+        k = min(int(np.searchsorted(self._cumulative, rng.random(), side="right")), len(self.pools) - 1)
+        level, seeds = self.pools[k]
+        seed = int(rng.integers(self.lo, self.hi)) if seeds is None else seeds[int(rng.integers(len(seeds)))]
+        return random_field(level, seed, self.split, **self.overrides)
+
+    def __repr__(self) -> str:
+        pools = [(level, None if seeds is None else f"{len(seeds)} seeds") for level, seeds in self.pools]
+        return f"FieldMixture({pools}, weights={self.weights}, split={self.split!r})"
 
 
 def random_field_sampler(level: str = "medium", split: str = "train", **overrides) -> RandomFieldSampler:
