@@ -474,3 +474,23 @@ def test_a_curriculum_run_with_hard_fields_trains_and_resumes(tmp_path):
     assert residual_ppo.main(flags + ["--total-timesteps", "1800", "--out", out, "--resume"]) == 0
     assert json.loads(open(os.path.join(out, "hard_seeds.json")).read())["seeds"] == hard  # read back, not redrawn
     assert load_model(os.path.join(out, "checkpoints", "last.zip")).num_timesteps == 1800
+
+
+def test_a_linear_learning_rate_falls_to_zero_and_never_below():
+    rate = residual_ppo.learning_rate(residual_ppo.Args(lr_schedule="linear", learning_rate=4e-4))
+    assert rate(1.0) == 4e-4 and rate(0.25) == pytest.approx(1e-4) and rate(0.0) == 0.0
+    assert rate(-0.002) == 0.0  # the last whole rollout can end past --total-timesteps
+    assert residual_ppo.learning_rate(residual_ppo.Args(learning_rate=4e-4)) == 4e-4  # constant: the number
+
+
+def test_a_linear_learning_rate_survives_a_checkpoint_and_resume(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    flags = SMALL + ["--lr-schedule", "linear", "--learning-rate", "1e-3", "--out", out]
+    assert residual_ppo.main(flags + ["--total-timesteps", "1200"]) == 0
+    model = load_model(os.path.join(out, "checkpoints", "last.zip"))
+    assert model.lr_schedule(0.5) == pytest.approx(5e-4) and model.lr_schedule(1.0) == pytest.approx(1e-3)
+    assert residual_ppo.main(flags + ["--total-timesteps", "2400", "--resume"]) == 0
+    lr = load_model(os.path.join(out, "checkpoints", "last.zip")).policy.optimizer.param_groups[0]["lr"]
+    assert lr == 0.0  # the last update of the resumed run was at (or past) --total-timesteps
+    assert residual_ppo.main(SMALL + ["--lr-schedule", "cosine", "--out", str(tmp_path / "x")]) == 2
+    assert "--lr-schedule must be 'constant' or 'linear'" in capsys.readouterr().err

@@ -94,7 +94,10 @@ class Args:
     n_epochs: int = 5
     """PPO epochs per rollout."""
     learning_rate: float = 3e-4
-    """Adam learning rate."""
+    """Adam learning rate (at the start, with ``--lr-schedule linear``)."""
+    lr_schedule: str = "constant"
+    """``constant``, or ``linear``: the learning rate falls linearly to 0 at ``--total-timesteps``, so
+    that the last updates barely move the policy."""
     gamma: float = 0.995
     """Discount factor per decision: a horizon of 1 / (1 - gamma) = 200 decisions, 20 s at the default
     decision period of 10 x 10 ms (a detour round an obstacle pays off over tens of seconds)."""
@@ -204,6 +207,8 @@ def check_args(a: Args) -> None:
     """Every flag in its range (a ValueError naming the flag and what is allowed), before anything runs."""
     if a.action_mode not in ("residual", "absolute"):
         raise ValueError(f"--action-mode must be 'residual' or 'absolute', got {a.action_mode!r}")
+    if a.lr_schedule not in ("constant", "linear"):
+        raise ValueError(f"--lr-schedule must be 'constant' or 'linear', got {a.lr_schedule!r}")
     for name in (
         "total_timesteps",
         "n_envs",
@@ -382,6 +387,26 @@ def make_venv(a: Args):
     return VecMonitor(venv), source if isinstance(source, FieldMixture) else None
 
 
+def learning_rate(a: Args):
+    """SB3's ``learning_rate``: the number, or for ``--lr-schedule linear`` a function of the progress
+    remaining (1 at the start, 0 at ``--total-timesteps``; SB3 computes it from the run's total, so a
+    resumed run follows the same line)."""
+    if a.lr_schedule == "constant":
+        return a.learning_rate
+    return LinearRate(a.learning_rate)
+
+
+class LinearRate:
+    """``rate * progress_remaining``: a plain class, so that it pickles into checkpoints."""
+
+    def __init__(self, rate: float):
+        self.rate = rate
+
+    def __call__(self, progress_remaining: float) -> float:
+        # the last rollout can end past --total-timesteps (whole rollouts), where SB3's progress is < 0
+        return self.rate * max(progress_remaining, 0.0)
+
+
 def new_model(a: Args, venv):
     import torch
     from stable_baselines3 import PPO
@@ -392,7 +417,7 @@ def new_model(a: Args, venv):
         n_steps=a.n_steps,
         batch_size=a.batch_size,
         n_epochs=a.n_epochs,
-        learning_rate=a.learning_rate,
+        learning_rate=learning_rate(a),
         gamma=a.gamma,
         gae_lambda=a.gae_lambda,
         clip_range=a.clip_range,
