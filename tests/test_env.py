@@ -499,3 +499,53 @@ def test_the_shield_applies_c1s_action_exactly():
     c1 = e.baseline_actions()
     e.step({a: np.array([-0.7, 3.0]) for a in e.possible_agents})
     np.testing.assert_array_equal(e.core.sim.record.action[0], np.stack([c1[a] for a in e.possible_agents]))
+
+
+@pytest.mark.parametrize("scenario", ["paper_set2", "random_dynamic_train_7"])
+def test_an_env_started_from_a_snapshot_goes_on_bit_for_bit(scenario):
+    """Everything that decides the future is in the snapshot: the poses, s, the clock, the delayed
+    commands, the noise key, C1's replanning memory (the dynamic level has every disturbance on)."""
+    kw = dict(action_mode="residual", include_c1_action=True)
+    a = vfe.parallel_env(scenario, **kw)
+    a.reset(seed=3)
+    rng = np.random.default_rng(0)
+    acts = [{r: rng.uniform(-0.3, 0.3, 2) for r in a.possible_agents} for _ in range(500)]
+    for k in range(300):
+        obs, *_ = a.step(acts[k])
+    snap = a.snapshot()
+    ahead = [a.step(acts[k]) for k in range(300, 500) if a.agents]
+    b = vfe.parallel_env("paper_set1", **kw)  # another task: the snapshot brings its own
+    start, _ = b.reset(seed=99, options={"snapshot": snap})
+    for r in a.possible_agents:
+        np.testing.assert_array_equal(start[r], obs[r])
+    assert b.scenario is snap.sim.scenario
+    for k, (o, rew, te, tr, info) in enumerate(ahead, start=300):
+        o2, rew2, te2, tr2, info2 = b.step(acts[k])
+        for r in a.possible_agents:
+            np.testing.assert_array_equal(o2[r], o[r], err_msg=f"step {k}")
+            assert rew2[r] == rew[r] and te2[r] == te[r] and tr2[r] == tr[r]
+            np.testing.assert_array_equal(info2[r]["pose"], info[r]["pose"])
+            assert info2[r]["team_t"] == info[r]["team_t"] and info2[r]["team_s"] == info[r]["team_s"]
+    # the snapshot is a copy: stepping on did not change it, so it starts an env there again
+    c = vfe.parallel_env(scenario, **kw)
+    again, _ = c.reset(options={"snapshot": snap})
+    np.testing.assert_array_equal(again["robot_0"], obs["robot_0"])
+
+
+def test_bad_snapshots_are_refused_and_change_nothing():
+    e = vfe.parallel_env("paper_set1")
+    e.reset(seed=0)
+    for _ in range(20):
+        obs, *_ = e.step({r: np.array([0.3, 0.1]) for r in e.agents})
+    four = vfe.parallel_env("paper_set3_n4")
+    four.reset(seed=0)
+    with pytest.raises(ValueError, match="a state of 4 robots cannot start an env of 3"):
+        e.reset(options={"snapshot": four.snapshot()})
+    with pytest.raises(ValueError, match="must be a snapshot\\(\\) of an env, got dict"):
+        e.reset(options={"snapshot": {"pose": 0}})
+    with pytest.raises(ValueError, match="'poses' and 'snapshot' exclude each other"):
+        e.reset(options={"snapshot": e.snapshot(), "poses": np.zeros((3, 3))})
+    np.testing.assert_array_equal(e.core.observations()[0, 0], obs["robot_0"])  # still 20 steps in
+    assert e.core.sim.steps[0] == 20
+    with pytest.raises(RuntimeError, match="reset\\(\\) the env before taking a snapshot"):
+        vfe.parallel_env("paper_set1").snapshot()

@@ -116,7 +116,7 @@ def test_zero_residual_returns_equal_the_scripted_baseline_bit_for_bit():
 )
 def test_untrained_residual_policy_is_c1_exactly(tmp_path, flags):
     args = residual_ppo.Args(n_envs=2, out=str(tmp_path), **flags)
-    model = residual_ppo.new_model(args, residual_ppo.make_venv(args))
+    model = residual_ppo.new_model(args, residual_ppo.make_venv(args)[0])
     sc = vfe.get_scenario("paper_set1")
     _, options = residual_ppo.task_of(args)  # the task the model is trained and evaluated on
     assert options.action_mode == "residual" and options.residual_scale == args.residual_scale
@@ -127,7 +127,7 @@ def test_untrained_residual_policy_is_c1_exactly(tmp_path, flags):
 
 def test_the_dynamic_level_trains_with_what_it_needs_to_see_and_starts_as_c1(tmp_path):
     args = residual_ppo.Args(n_envs=2, out=str(tmp_path), scenario="random_dynamic_train", observe_dynamics=True)
-    venv = residual_ppo.make_venv(args)
+    venv, _ = residual_ppo.make_venv(args)
     layout = residual_ppo.task_of(args)[1].layout
     assert "obstacle_velocity" in layout.slices and venv.observation_space.shape == (layout.size,)
     model = residual_ppo.new_model(args, venv)
@@ -200,6 +200,7 @@ def test_resume_refuses_changed_flags_and_a_run_is_not_overwritten(tmp_path, cap
         (["--eval-seeds", "101"], "--eval-seeds must be at most 100"),
         (["--hard-fraction", "1.5"], "--hard-fraction must be a number in [0, 1]"),
         (["--hard-pool", "0"], "--hard-pool must be in [1, 1000000]"),
+        (["--trapped-starts", "-0.1"], "--trapped-starts must be a number in [0, 1]"),
         (["--curriculum-steps", "0"], "--curriculum-steps must be >= 1"),
         (["--curriculum", "hard"], "--curriculum 'hard' has 4 robots and the training level 'easy' 3"),
         (["--curriculum", "eazy"], "--curriculum must be one of"),
@@ -460,7 +461,7 @@ def test_hard_fields_are_those_where_c1_struggles(tmp_path, capsys):
     assert hard == struggles and 0 < len(hard) < 40
     saved = json.loads((tmp_path / "hard_seeds.json").read_text())
     assert saved["seeds"] == hard and saved["screened"] == [0, 39] and saved["level"] == "medium"
-    mix = residual_ppo.training_source(a)
+    mix = residual_ppo.training_source(a, hard)
     assert mix.pools == [("medium", None), ("medium", tuple(hard))] and mix.weights == (0.5, 0.5)
     assert f"{len(hard)} of 40 fields are hard" in capsys.readouterr().err
 
@@ -494,3 +495,53 @@ def test_a_linear_learning_rate_survives_a_checkpoint_and_resume(tmp_path, capsy
     assert lr == 0.0  # the last update of the resumed run was at (or past) --total-timesteps
     assert residual_ppo.main(SMALL + ["--lr-schedule", "cosine", "--out", str(tmp_path / "x")]) == 2
     assert "--lr-schedule must be 'constant' or 'linear'" in capsys.readouterr().err
+
+
+def test_trapped_snapshots_are_where_c1_ends_trapped():
+    from vs_formation_env.task import trapped_snapshots
+
+    fields = [vfe.random_field("medium", k, "train") for k in range(24)]
+    snaps = trapped_snapshots(fields)
+    metrics, _ = vfe.rollout(vfe.FormationSim(fields), vfe.C1Policy(), seed=0)
+    assert [x is not None for x in snaps] == [m["trapped_robots"] > 0 for m in metrics]
+    assert any(snaps)
+    for b, x in enumerate(snaps):
+        if x is not None:  # C1 from the snapshot on is C1 from the start: it stays stuck to the end
+            assert x.sim.scenario is fields[b] and 0.0 < x.sim.t < metrics[b]["duration"]
+
+
+def test_a_vec_env_starts_a_share_of_its_resets_at_snapshots(tmp_path):
+    e = vfe.parallel_env("paper_set2", action_mode="residual")
+    e.reset(seed=0)
+    for _ in range(400):
+        e.step({r: np.zeros(2) for r in e.agents})
+    snap = e.snapshot()
+    expected = e.core.observations()[0]
+    v = FormationVecEnv("random_medium_train", n_envs=40, action_mode="residual")
+    v.seed(1)
+    v.start_from([snap], 0.5, seed=3)
+    obs = v.reset().reshape(40, 3, -1)
+    started = [b for b in range(40) if v.core.sim.t[b] == snap.sim.t]
+    assert 10 <= len(started) <= 30  # binomial(40, 0.5): sd 3.2
+    for b in started:
+        np.testing.assert_array_equal(obs[b], expected)
+    assert all(v.core.sim.t[b] == 0.0 for b in range(40) if b not in started)
+    v.start_from([], 0.0)  # off again
+    assert (v.reset().reshape(40, 3, -1) is not None) and (v.core.sim.t == 0.0).all()
+    with pytest.raises(ValueError, match="fraction must be a finite number in \\[0.0, 1.0\\]"):
+        v.start_from([snap], 2.0)
+    with pytest.raises(ValueError, match="must not be empty"):
+        v.start_from([], 0.5)
+    four = vfe.parallel_env("paper_set3_n4")
+    four.reset(seed=0)
+    with pytest.raises(ValueError, match="Snapshots \\(FormationCore.snapshot\\) of 3 robots"):
+        v.start_from([four.snapshot()], 0.5)
+
+
+def test_a_run_with_trapped_starts_trains(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    flags = ["random_medium_train" if f == "random_easy_train" else f for f in SMALL]
+    flags += ["--trapped-starts", "0.5", "--hard-pool", "24", "--total-timesteps", "600", "--out", out]
+    assert residual_ppo.main(flags) == 0
+    err = capsys.readouterr().err
+    assert "trapped starts, from" in err and "fields are hard" in err

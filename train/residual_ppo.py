@@ -119,7 +119,13 @@ class Args:
     ``--hard-pool`` seeds of the training split (``hard_seeds.json``). Needs a ``random_<level>_train``
     scenario."""
     hard_pool: int = 1000
-    """How many training seeds C1 is run on to find the hard fields of ``--hard-fraction``."""
+    """How many training seeds C1 is run on to find the hard fields of ``--hard-fraction`` and
+    ``--trapped-starts``."""
+    trapped_starts: float = 0.0
+    """Share of resets (0: off) that start where C1 stays stuck instead of on a fresh field: on each
+    hard field (see ``--hard-fraction``) where C1 ends with a robot trapped, the moment that robot's
+    last trapped spell began (``vs_formation_env.task.trapped_snapshots``). The episode goes on from
+    there. Needs a ``random_<level>_train`` scenario."""
     curriculum: str = ""
     """A level to start on (e.g. ``easy``; empty: off): its share of episodes falls linearly from 1 to 0
     over ``--curriculum-steps``, and the training level's rises from 0 to 1. Both levels must have the
@@ -247,18 +253,21 @@ def check_args(a: Args) -> None:
 
 def check_mixture(a: Args) -> None:
     """``--hard-fraction``, ``--hard-pool``, ``--curriculum`` and ``--curriculum-steps`` in range."""
-    if not (isinstance(a.hard_fraction, (int, float)) and 0.0 <= a.hard_fraction <= 1.0):
-        raise ValueError(f"--hard-fraction must be a number in [0, 1], got {a.hard_fraction!r}")
+    for name in ("hard_fraction", "trapped_starts"):
+        v = getattr(a, name)
+        if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
+            raise ValueError(f"{flag(name)} must be a number in [0, 1], got {v!r}")
     if not 1 <= a.hard_pool <= SPLITS["train"][1] - SPLITS["train"][0]:
         raise ValueError(f"--hard-pool must be in [1, {SPLITS['train'][1] - SPLITS['train'][0]}], got {a.hard_pool}")
     if a.curriculum_steps < 1:
         raise ValueError(f"--curriculum-steps must be >= 1, got {a.curriculum_steps}")
-    if not (a.hard_fraction or a.curriculum):
+    if not (a.hard_fraction or a.curriculum or a.trapped_starts):
         return
     suite = parse_random_name(a.scenario)
     if suite is None or suite.seed is not None:
         raise ValueError(
-            f"--hard-fraction and --curriculum need a random_<level>_train scenario, got --scenario {a.scenario!r}"
+            "--hard-fraction, --trapped-starts and --curriculum need a random_<level>_train scenario, "
+            f"got --scenario {a.scenario!r}"
         )
     if a.curriculum:
         check_choice("--curriculum", a.curriculum, tuple(LEVELS))
@@ -305,6 +314,22 @@ def hard_seeds(a: Args) -> list[int]:
     return hard
 
 
+def trapped_starts(a: Args, hard: list[int]) -> list:
+    """The ``--trapped-starts`` snapshots: C1 run on the hard fields, each taken where a robot's
+    last trapped spell began (deterministic, so a resumed run rebuilds the same ones)."""
+    from vs_formation_env import random_field
+    from vs_formation_env.task import trapped_snapshots
+
+    level = parse_random_name(a.scenario).level
+    overrides, _ = task_of(a)
+    fields = [random_field(level, k, "train", **overrides) for k in hard]
+    snaps = [x for x in trapped_snapshots(fields) if x is not None]
+    if not snaps:
+        raise ValueError("--trapped-starts: C1 ends trapped on none of the hard fields; raise --hard-pool")
+    print(f"{len(snaps)} trapped starts, from {len(hard)} hard fields", file=sys.stderr, flush=True)
+    return snaps
+
+
 def mixture_weights(a: Args, steps: int) -> list[float]:
     """The weights of :func:`training_source`'s pools after ``steps`` agent-steps: the curriculum
     level (if any), the training level, its hard fields (if any)."""
@@ -316,7 +341,7 @@ def mixture_weights(a: Args, steps: int) -> list[float]:
     return weights
 
 
-def training_source(a: Args, steps: int = 0):
+def training_source(a: Args, hard: list[int] | None = None):
     """What the training envs draw from: ``--scenario`` itself, or with ``--hard-fraction`` or
     ``--curriculum`` a :class:`~vs_formation_env.scenarios.FieldMixture` of its level's pools."""
     if not (a.hard_fraction or a.curriculum):
@@ -324,9 +349,9 @@ def training_source(a: Args, steps: int = 0):
     level = parse_random_name(a.scenario).level
     pools = ([(a.curriculum, None)] if a.curriculum else []) + [(level, None)]
     if a.hard_fraction:
-        pools.append((level, hard_seeds(a)))
+        pools.append((level, hard))
     overrides, _ = task_of(a)
-    return FieldMixture(pools, mixture_weights(a, steps), "train", **overrides)
+    return FieldMixture(pools, mixture_weights(a, 0), "train", **overrides)
 
 
 def check_out(a: Args) -> None:
@@ -380,10 +405,13 @@ def make_venv(a: Args):
     from vs_formation_env.vector import FormationVecEnv
 
     overrides, options = task_of(a)
-    source = training_source(a)
+    hard = hard_seeds(a) if a.hard_fraction or a.trapped_starts else None
+    source = training_source(a, hard)
     kw = {} if isinstance(source, FieldMixture) else overrides  # a mixture carries the overrides itself
     venv = FormationVecEnv(source, n_envs=a.n_envs, centralised=a.centralised, **kw, **options.to_dict())
     venv.seed(a.seed)
+    if a.trapped_starts:
+        venv.start_from(trapped_starts(a, hard), a.trapped_starts, seed=a.seed)
     return VecMonitor(venv), source if isinstance(source, FieldMixture) else None
 
 

@@ -382,6 +382,18 @@ class C1Policy(_BatchedPolicy):
     def _forget(self, ids) -> None:
         self._active[ids] = False
 
+    def state(self, b: int) -> tuple:
+        """Env ``b``'s replanning memory and its latest action and reference (copies), for
+        :meth:`restore`."""
+        return self._ra[b].copy(), self._active[b].copy(), self._action[b].copy(), self.reference[b].copy()
+
+    def restore(self, sim: FormationSim, ids, states) -> None:
+        """Give the envs ``ids`` the :meth:`state` s taken with their simulator states, which
+        ``sim`` has just restored: the actions stand for the restored step, as they did when taken."""
+        for b, (ra, active, action, reference) in zip(ids, states, strict=True):
+            self._ra[b], self._active[b], self._action[b], self.reference[b] = ra, active, action, reference
+            self._stamp[b] = sim.epochs[b], sim.steps[b]
+
     def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:
         pick(_c1_kernel, ids.size)(
             ids,

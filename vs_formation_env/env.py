@@ -24,12 +24,14 @@ from .record import (
 )
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, split_overrides, team_info
+from .task import EnvOptions, FormationCore, Snapshot, split_overrides, team_info
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
 STATE_POS_RANGE = 1000.0
-#: Keys of ``reset(options=...)``: ``poses``, an ``(N, 3)`` array of start poses (x, y, theta).
-RESET_OPTIONS = ("poses",)
+#: Keys of ``reset(options=...)``: ``poses``, an ``(N, 3)`` array of start poses (x, y, theta);
+#: ``snapshot``, a :meth:`FormationParallelEnv.snapshot` to start from (its scenario, poses, path
+#: parameter, clock and C1's memory; the episode goes on from there).
+RESET_OPTIONS = ("poses", "snapshot")
 
 
 class FormationParallelEnv(DrawsFrames, ParallelEnv):
@@ -144,7 +146,7 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         return self._act_space
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
-        poses = None
+        poses = snapshot = None
         if options is not None:
             if not isinstance(options, dict):
                 raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
@@ -156,7 +158,23 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
             poses = options.get("poses")
             if poses is not None:
                 poses = np.asarray(poses, dtype=np.float64)[None]
-        rec = self.core.reset(seed=seed, poses=poses)
+            snapshot = options.get("snapshot")
+            if snapshot is not None and poses is not None:
+                raise ValueError("reset options 'poses' and 'snapshot' exclude each other: a snapshot holds the poses")
+        if snapshot is not None:
+            if not isinstance(snapshot, Snapshot):
+                raise ValueError(
+                    f"reset option 'snapshot' must be a snapshot() of an env, got {type(snapshot).__name__}"
+                )
+            if snapshot.sim.scenario.n_robots != len(self.possible_agents):
+                raise ValueError(
+                    f"reset option 'snapshot': a state of {snapshot.sim.scenario.n_robots} robots cannot start an "
+                    f"env of {len(self.possible_agents)}"
+                )
+            self.core.reset(seed=seed)  # the seed seeds the resets after this one
+            rec = self.core.restore([snapshot])
+        else:
+            rec = self.core.reset(seed=seed, poses=poses)
         self.agents = list(self.possible_agents)
         self._live = frozenset(self.agents)  # what step's action dict must name
         self._done = False
@@ -242,6 +260,14 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
             }
             for i, (a, row) in enumerate(zip(self.possible_agents, rows, strict=True))
         }
+
+    def snapshot(self):
+        """The env's whole state now, for ``reset(options={"snapshot": ...})`` of this or another env
+        of the same number of robots: it then goes on bit for bit as this one would, under the same
+        actions (a :class:`~vs_formation_env.task.Snapshot`; holds copies)."""
+        if self.core.sim.record is None:
+            raise RuntimeError("reset() the env before taking a snapshot")
+        return self.core.snapshot(0)
 
     def baseline_actions(self) -> dict:
         """The scripted C1 action for each live agent at the current state (physical units)."""

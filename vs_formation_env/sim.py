@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numba import prange
@@ -495,6 +496,28 @@ def _holders(rec: StepRecord) -> tuple:
 ScenarioSource = Scenario | Sequence[Scenario] | Callable[[np.random.Generator], Scenario]
 
 
+@dataclass(frozen=True, eq=False)
+class EnvState:
+    """Everything that decides how one env goes on from a step: its scenario, the robots' poses,
+    the path parameter ``s``, the clock, the last and the queued (delayed) commands, the noise key,
+    and the record of the step (which the next step reads). :meth:`FormationSim.state` takes one
+    (copies); :meth:`FormationSim.restore` starts an env there, and it then goes on bit for bit as
+    the env it was taken from (under the same actions)."""
+
+    scenario: Scenario
+    pose: np.ndarray  # (N, 3)
+    s: float
+    t: float
+    steps: int
+    last_action: np.ndarray  # (N, 2)
+    queue: np.ndarray  # (actuation_delay + 1, N, 2)
+    key: int
+    robot: np.ndarray  # (N, N_ROBOT_COLS), the record's rows
+    team: np.ndarray  # (N_TEAM_COLS,)
+    collided: np.ndarray  # (N,)
+    action: np.ndarray  # (N, 2), the applied action of the step
+
+
 class FormationSim:
     """B formation tasks of N unicycle robots each, stepped together.
 
@@ -619,6 +642,56 @@ class FormationSim:
             self._load(b, sc)
             self._place(b, rng, sc, None if poses is None else poses[q])
         return self._evaluate(ids)
+
+    def state(self, b: int) -> EnvState:
+        """Env ``b``'s :class:`EnvState` now (copies: stepping on never changes it)."""
+        b = self._check_ids([b])[0]
+        if self.record is None:
+            raise RuntimeError("call reset() before state()")
+        rec, delay = self.record, self.scenarios[b].actuation_delay
+        return EnvState(
+            self.scenarios[b],
+            self.pose[b].copy(),
+            float(self.s[b]),
+            float(self.t[b]),
+            int(self.steps[b]),
+            self.last_action[b].copy(),
+            self._queue[b, : delay + 1].copy(),
+            int(self._keys[b]),
+            rec.robot[b].copy(),
+            rec.team[b].copy(),
+            rec.collided[b].copy(),
+            rec.action[b].copy(),
+        )
+
+    def restore(self, states: Sequence[EnvState], env_ids: Sequence[int] | None = None) -> StepRecord:
+        """Start the envs ``env_ids`` (default: all) at ``states`` (one each, from :meth:`state` of
+        this or another simulator with as many robots). Like a reset, it starts a new episode
+        (policies forget these envs); unlike one, the clock, ``s`` and the record are the state's.
+        Nothing changes when an argument is invalid."""
+        if self.record is None:
+            raise RuntimeError("call reset() before restore()")
+        ids = self._check_ids(env_ids)
+        states = list(states) if isinstance(states, (list, tuple)) else None
+        if states is None or len(states) != len(ids) or not all(isinstance(x, EnvState) for x in states):
+            raise ValueError(f"states must be a list of {len(ids)} EnvState (FormationSim.state), one per env")
+        for x in states:
+            if x.scenario.n_robots != self.n_robots:
+                raise ValueError(f"a state of {x.scenario.n_robots} robots cannot start an env of {self.n_robots}")
+        rec = self.record
+        robot, team, collided = rec.robot.copy(), rec.team.copy(), rec.collided.copy()
+        action = rec.action.copy()
+        for b, x in zip(ids, states, strict=True):
+            self._load(b, x.scenario)
+            self.pose[b], self.s[b], self.t[b], self.steps[b] = x.pose, x.s, x.t, x.steps
+            self.last_action[b] = x.last_action
+            self._queue[b] = 0.0
+            self._queue[b, : x.queue.shape[0]] = x.queue
+            self._keys[b] = np.uint64(x.key)
+            self.epochs[b] += 1
+            robot[b], team[b], collided[b], action[b] = x.robot, x.team, x.collided, x.action
+        self.record = StepRecord(robot, team, collided, self.pose.copy(), action, self.t.copy(), self.steps.copy())
+        return self.record
 
     def _check_poses(self, poses, count: int):
         if poses is None:

@@ -41,7 +41,7 @@ from .record import (
     T_V,
     StepRecord,
 )
-from .sim import FormationSim
+from .sim import EnvState, FormationSim
 
 #: ``absolute``: the action is (v, w); ``residual``: a correction added to C1's action.
 ACTION_MODES = ("absolute", "residual")
@@ -229,6 +229,26 @@ class FormationCore:
         self.sync(env_ids)
         return rec
 
+    def snapshot(self, b: int) -> Snapshot:
+        """Env ``b``'s whole state (simulator, C1's memory, the episode clock), to start an env of
+        this or another core there with :meth:`restore`."""
+        sim_state = self.sim.state(b)
+        return Snapshot(sim_state, self.c1.state(b), float(self.clock.reached_at[b]))
+
+    def restore(self, snapshots, env_ids=None) -> StepRecord:
+        """Start the envs ``env_ids`` (default: all) at ``snapshots`` (one each): they go on bit for
+        bit as the envs the snapshots were taken from, under the same actions."""
+        snapshots = list(snapshots) if isinstance(snapshots, (list, tuple)) else None
+        if snapshots is None or not all(isinstance(x, Snapshot) for x in snapshots):
+            raise ValueError("snapshots must be a list of Snapshot (FormationCore.snapshot), one per env")
+        rec = self.sim.restore([x.sim for x in snapshots], env_ids)
+        ids = list(range(self.sim.n_envs)) if env_ids is None else self.sim._check_ids(env_ids)
+        self.c1.restore(self.sim, ids, [x.c1 for x in snapshots])
+        self.clock.reset(rec, ids)
+        self.clock.reached_at[ids] = [x.reached_at for x in snapshots]
+        self.base = self.c1.act(self.sim)
+        return rec
+
     def sync(self, env_ids=None) -> None:
         """Start the env's C1 and clock on envs that the simulator has just reset."""
         self.c1.reset(self.sim, env_ids)
@@ -292,8 +312,7 @@ class FormationCore:
             rec = self.step(self.to_physical(action))
             if metrics is not None:
                 metrics.update(rec, self.sim.dt)
-            terminated, truncated = self.clock.update(rec)
-            return rec, self.rewards(rec), terminated, truncated
+            return (rec, *self.outcome(rec))
         running = np.ones(self.sim.n_envs, dtype=np.bool_) if active is None else np.array(active, dtype=np.bool_)
         terminated = np.zeros(self.sim.n_envs, dtype=np.bool_)
         truncated = np.zeros(self.sim.n_envs, dtype=np.bool_)
@@ -303,14 +322,13 @@ class FormationCore:
             return self.sim.record, np.zeros((self.sim.n_envs, self.sim.n_robots)), zeros, zeros.copy()
         for _ in range(self.options.decision_period):
             rec = self.step(self.to_physical(action), active=None if running.all() else running)
-            rewards = self.rewards(rec)
+            rewards, te, tr = self.outcome(rec)
             if total is None:
                 total = np.where(running[:, None], rewards, 0.0) if active is not None else rewards
             else:
                 total[running] += rewards[running]
             if metrics is not None:
                 metrics.update(rec, self.sim.dt, np.flatnonzero(running))
-            te, tr = self.clock.update(rec)
             terminated |= te & running
             truncated |= tr & running
             running &= ~(te | tr)
@@ -349,6 +367,33 @@ class FormationCore:
         out["team_at_end"] = team[:, T_AT_END] != 0.0
         return out
 
+    def outcome(self, rec: StepRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(rewards (B, N), terminated (B,), truncated (B,))`` of the step that produced ``rec``:
+        :meth:`rewards` and ``clock.update`` in one compiled call (one face step makes one)."""
+        o, clock = self.options, self.clock
+        B, N = rec.collided.shape
+        rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
+        _outcome_kernel(
+            rec.robot,
+            rec.team,
+            rec.collided,
+            rec.t,
+            rec.steps,
+            self.sim.params,
+            o.tracking_weight,
+            o.gamma_cap,
+            o.progress_weight,
+            o.collision_penalty,
+            clock.reached_at,
+            clock.settle,
+            clock.step_limit,
+            clock.terminate_on_collision,
+            rewards,
+            terminated,
+            truncated,
+        )
+        return rewards, terminated, truncated
+
     def rewards(self, rec: StepRecord) -> np.ndarray:
         """``(B, N)`` rewards of the step that produced ``rec`` (see the class docstring)."""
         o = self.options
@@ -365,6 +410,50 @@ class FormationCore:
             out,
         )
         return out
+
+
+def trapped_snapshots(scenarios: list, seed: int = 0) -> list[Snapshot | None]:
+    """Run C1 to the end on each of ``scenarios`` (batched) and, for each run that ends with a robot
+    trapped (``EpisodeMetrics.trapped``: stuck away from its place-holder inside an obstacle's
+    detection region), a :class:`Snapshot` at the step that robot's last trapped spell began;
+    ``None`` for the other runs. Starting envs there (``FormationVecEnv.start_from``) trains where
+    the paper's controller stays stuck (it frees itself from most shorter spells).
+
+    :param seed: the reset seed of the first scenario (``seed + b`` for the others).
+    """
+    from .metrics import EpisodeMetrics
+
+    core = FormationCore(list(scenarios), len(scenarios), EnvOptions(action_mode="residual"))
+    rec = core.reset(seed=seed)
+    metrics = EpisodeMetrics(core.sim.n_envs, core.sim.n_robots)
+    metrics.reset(record=rec)
+    zero = np.zeros((core.sim.n_envs, core.sim.n_robots, 2))  # a zero residual: C1 exactly
+    running = np.ones(core.sim.n_envs, dtype=np.bool_)
+    before = metrics.trapped
+    onsets: list[dict[int, Snapshot]] = [{} for _ in range(core.sim.n_envs)]  # robot -> its latest onset
+    while running.any():
+        _, _, terminated, truncated = core.act(zero, metrics=metrics, active=running)
+        now = metrics.trapped
+        for b, i in zip(*np.nonzero(now & ~before), strict=True):
+            onsets[b][int(i)] = core.snapshot(int(b))
+        before = now
+        running &= ~(terminated | truncated)
+    out: list[Snapshot | None] = []
+    for b in range(core.sim.n_envs):
+        stuck = [onsets[b][int(i)] for i in np.flatnonzero(before[b]) if int(i) in onsets[b]]
+        out.append(max(stuck, key=lambda x: x.sim.steps) if stuck else None)  # the last spell to begin
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Snapshot:
+    """One env's whole state for :meth:`FormationCore.restore`: the simulator's
+    :class:`~vs_formation_env.sim.EnvState`, C1's replanning memory with its latest action and
+    reference, and the time ``s`` first reached the path's end (``inf``: not yet)."""
+
+    sim: EnvState
+    c1: tuple
+    reached_at: float
 
 
 class EpisodeClock:
@@ -427,3 +516,13 @@ def _clock_kernel(t, steps, team, collided, reached_at, settle, step_limit, on_c
         terminated[b] = hit
         settled = t[b] - reached_at[b] >= settle[b] - 1e-9  # reached_at is inf before the end
         truncated[b] = (settled or steps[b] >= step_limit[b]) and not hit
+
+
+@jit
+def _outcome_kernel(
+    robot, team, collided, t, steps, params, tracking_weight, gamma_cap, progress_weight, penalty,
+    reached_at, settle, step_limit, on_collision, rewards, terminated, truncated,
+):  # fmt: skip
+    """:func:`_reward_kernel` then :func:`_clock_kernel`, in one call from Python."""
+    _reward_kernel(robot, team, collided, params, tracking_weight, gamma_cap, progress_weight, penalty, rewards)
+    _clock_kernel(t, steps, team, collided, reached_at, settle, step_limit, on_collision, terminated, truncated)

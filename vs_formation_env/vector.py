@@ -28,11 +28,11 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised only without the train extra
     raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install -e ".[train]"') from exc
 
-from .config import check_choice, check_int
+from .config import check_choice, check_int, check_number
 from .metrics import EpisodeMetrics
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, split_overrides
+from .task import EnvOptions, FormationCore, Snapshot, split_overrides
 
 
 class FormationVecEnv(DrawsFrames, VecEnv):
@@ -74,6 +74,33 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         self.metrics = EpisodeMetrics(self.n_formations, self.n_robots)
         self._actions: np.ndarray | None = None
         self._started = False
+        self._starts: list = []  # snapshots a share of the resets start from (start_from)
+        self._start_fraction = 0.0
+        self._start_rng = np.random.default_rng(0)
+
+    def start_from(self, snapshots, fraction: float, seed: int = 0) -> None:
+        """From the next reset on, each formation that resets starts, with probability ``fraction``,
+        at one of ``snapshots`` (drawn uniformly; :meth:`FormationCore.snapshot`, e.g. the moments C1
+        got trapped) instead of a fresh field: exploration where the baseline struggles. Its episode
+        goes on from there (the snapshot's clock, ``s`` and C1 memory). ``fraction`` 0 turns it off."""
+        fraction = check_number("fraction", fraction, low=0.0, high=1.0)
+        snapshots = list(snapshots)
+        if fraction > 0.0 and not snapshots:
+            raise ValueError("snapshots must not be empty when fraction > 0")
+        for x in snapshots:
+            if not isinstance(x, Snapshot) or x.sim.scenario.n_robots != self.n_robots:
+                raise ValueError(f"snapshots must be Snapshots (FormationCore.snapshot) of {self.n_robots} robots")
+        self._starts, self._start_fraction = snapshots, fraction
+        self._start_rng = np.random.default_rng(check_int("seed", seed, low=0))
+
+    def _restart(self, env_ids: np.ndarray) -> None:
+        """After a reset of ``env_ids``: start the share :meth:`start_from` asks for at snapshots."""
+        if not self._start_fraction:
+            return
+        pick = env_ids[self._start_rng.random(env_ids.size) < self._start_fraction]
+        if pick.size:
+            chosen = self._start_rng.integers(len(self._starts), size=pick.size)
+            self.core.restore([self._starts[k] for k in chosen], env_ids=pick)
 
     # -- layout of slots ------------------------------------------------------------------
     def _to_slots(self, per_robot: np.ndarray) -> np.ndarray:
@@ -94,8 +121,9 @@ class FormationVecEnv(DrawsFrames, VecEnv):
             seeds = [
                 int(self._seeds[b * per]) if self._seeds[b * per] is not None else b for b in range(self.n_formations)
             ]
-        rec = self.core.reset(seed=seeds)
-        self.metrics.reset(record=rec)
+        self.core.reset(seed=seeds)
+        self._restart(np.arange(self.n_formations))
+        self.metrics.reset(record=self.core.sim.record)
         self._reset_seeds()
         self._reset_options()
         self._started = True
@@ -120,6 +148,7 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         if done_envs.size:
             summaries = {int(b): self.metrics.summary(int(b)) for b in done_envs}
             core.reset(env_ids=done_envs)
+            self._restart(done_envs)
             self.metrics.reset(done_envs, core.sim.record)
             fresh = self._obs()
             for b in done_envs:
