@@ -549,3 +549,29 @@ def test_bad_snapshots_are_refused_and_change_nothing():
     assert e.core.sim.steps[0] == 20
     with pytest.raises(RuntimeError, match="reset\\(\\) the env before taking a snapshot"):
         vfe.parallel_env("paper_set1").snapshot()
+
+
+@pytest.mark.parametrize("scenario", ["paper_set2", "random_dynamic_train_3"])
+def test_the_one_call_step_equals_act_then_observations_bit_for_bit(scenario):
+    """FormationCore.act_observe runs the kernels in one compiled call for the single-env faces;
+    it must be act() then observations(), exactly (C1's memory, the clock and the record too)."""
+    from vs_formation_env.task import EnvOptions, FormationCore
+
+    src = vfe.get_scenario(scenario)
+    opts = EnvOptions(action_mode="residual", include_c1_action=True, shield_clearance=0.05, max_steps=700)
+    fused, plain = FormationCore(src, 1, opts), FormationCore(src, 1, opts)
+    fused.reset(seed=5), plain.reset(seed=5)
+    rng = np.random.default_rng(1)
+    for k in range(700):
+        a = rng.uniform(-0.5, 0.5, (1, src.n_robots, 2))
+        rec, rew, te, tr, obs = fused.act_observe(a)
+        rec2, rew2, te2, tr2 = plain.act(a)
+        np.testing.assert_array_equal(obs, plain.observations(), err_msg=f"step {k}")
+        for x, y in zip(rec.arrays(), rec2.arrays(), strict=True):
+            np.testing.assert_array_equal(x, y)
+        assert (rew == rew2).all() and te == te2 and tr == tr2
+        np.testing.assert_array_equal(fused.base, plain.base)
+        np.testing.assert_array_equal(fused.c1.reference, plain.c1.reference)
+        if te[0] or tr[0]:
+            break
+    assert k > 100

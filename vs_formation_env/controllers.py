@@ -382,6 +382,19 @@ class C1Policy(_BatchedPolicy):
     def _forget(self, ids) -> None:
         self._active[ids] = False
 
+    def kernel_arguments(self, sim: FormationSim) -> tuple:
+        """What :func:`_restamp` and :func:`_c1_kernel` take beside the simulator's arrays, for a
+        caller that runs C1 inside a compiled call of its own (``FormationCore.act_observe``):
+        ``(stamp, scratch ids, gains, R_a, active, action, reference)``. :meth:`latest` then gives
+        the actions."""
+        if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
+            raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
+        return self._stamp, self._ids, self._garr, self._ra, self._active, self._action, self.reference
+
+    def latest(self) -> np.ndarray:
+        """The actions computed last (a copy), without looking at the simulator's state."""
+        return self._action.copy()
+
     def state(self, b: int) -> tuple:
         """Env ``b``'s replanning memory and its latest action and reference (copies), for
         :meth:`restore`."""

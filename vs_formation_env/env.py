@@ -186,8 +186,8 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
         agents = self.agents
-        rec, rewards, term, trunc = self.step_array(self._check_actions(actions))
-        obs, infos = self._obs_dict(), self._infos(rec)
+        rec, rewards, term, trunc, obs = self._advance(self._check_actions(actions))
+        obs, infos = {a: obs[i] for i, a in enumerate(self.possible_agents)}, self._infos(rec)
         r = dict(zip(agents, rewards.tolist(), strict=True))
         te = dict.fromkeys(agents, term)
         tr = dict.fromkeys(agents, trunc)
@@ -195,17 +195,23 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
 
     def step_array(self, actions: np.ndarray) -> tuple:
         """Step under ``(N, 2)`` finite actions in the action space's units (agent order), without
-        the dicts: ``(record, rewards (N,), terminated, truncated)``. The array faces step here."""
+        the dicts: ``(record, rewards (N,), terminated, truncated)``."""
+        return self._advance(actions)[:4]
+
+    def _advance(self, actions: np.ndarray) -> tuple:
+        """:meth:`step_array` with the observations: ``(record, rewards (N,), terminated, truncated,
+        observations (N, size))``, in one compiled call (``FormationCore.act_observe``). The faces
+        step here."""
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        rec, rewards, term, trunc = self.core.act(actions[None])
+        rec, rewards, term, trunc, obs = self.core.act_observe(actions[None])
         term, trunc = bool(term[0]), bool(trunc[0])
         if term or trunc:
             self.agents = []
             self._done = True
         if self.render_mode == "human":
             self.render()
-        return rec, rewards[0], term, trunc
+        return rec, rewards[0], term, trunc, obs[0]
 
     def _check_actions(self, actions) -> np.ndarray:
         if not isinstance(actions, dict):

@@ -760,6 +760,20 @@ class FormationSim:
             stepped (their state, clock and record stay as they are, bit for bit; their
             actions are ignored). Default: every env.
         """
+        args, out = self.step_arguments(actions, active)
+        previous = self.record
+        pick(_step_kernel, self.n_envs)(*args)
+        mask = args[0]
+        if mask is not self._everyone and not mask.all():
+            still = ~mask
+            for new, old in zip(out, previous.arrays(), strict=True):
+                new[still] = old[still]
+        return self.commit(out)
+
+    def step_arguments(self, actions, active=None) -> tuple[tuple, tuple]:
+        """``(arguments of the step kernel, the arrays of the next record)`` for :meth:`step` under
+        ``actions`` (validated as there), for a caller that runs the kernel inside a compiled call
+        of its own (``FormationCore.act_observe``) and then :meth:`commit` s the record."""
         if self.record is None:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(actions, dtype=np.float64)
@@ -774,12 +788,10 @@ class FormationSim:
                 raise ValueError(
                     f"active must be a bool array of shape ({self.n_envs},), got {mask.dtype} {mask.shape}"
                 )
-        a = np.ascontiguousarray(a)
-        previous = self.record
         out = self._buffers()
-        pick(_step_kernel, self.n_envs)(
+        args = (
             mask,
-            a,
+            np.ascontiguousarray(a),
             self.pose,
             self.s,
             self.t,
@@ -790,10 +802,10 @@ class FormationSim:
             self.last_action,
             *out,
         )
-        if mask is not self._everyone and not mask.all():
-            still = ~mask
-            for new, old in zip(out, previous.arrays(), strict=True):
-                new[still] = old[still]
+        return args, out
+
+    def commit(self, out: tuple) -> StepRecord:
+        """Make the arrays ``out`` (from :meth:`step_arguments`, filled by the step kernel) the record."""
         self.record = StepRecord(*out)
         return self.record
 

@@ -16,10 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from . import _jit
 from ._jit import jit
 from .config import FIELD_NAMES, check_choice, check_int, check_number, reject_unknown
-from .controllers import C1Gains, C1Policy
-from .observation import ObsLayout, build_observations
+from .controllers import C1Gains, C1Policy, _c1_kernel, _restamp
+from .observation import ObsLayout, _obs_kernel, build_observations
 from .record import (
     P_DT,
     P_INFLATE,
@@ -41,7 +42,7 @@ from .record import (
     T_V,
     StepRecord,
 )
-from .sim import EnvState, FormationSim
+from .sim import EnvState, FormationSim, _step_kernel
 
 #: ``absolute``: the action is (v, w); ``residual``: a correction added to C1's action.
 ACTION_MODES = ("absolute", "residual")
@@ -336,6 +337,46 @@ class FormationCore:
                 break
         return rec, total, terminated, truncated
 
+    def act_observe(self, action: np.ndarray, metrics=None) -> tuple:
+        """:meth:`act` then :meth:`observations`: ``(record, rewards, terminated, truncated,
+        observations)``, bit for bit the same. For one decision per step and a batch the serial
+        kernels serve (the single-env faces), the step, C1, the rewards with the episode clock and the
+        observations run in one compiled call (:func:`_act_observe_kernel`): each call from Python
+        costs about a microsecond, which is most of a one-env step."""
+        sim, c1, o, clock, lay = self.sim, self.c1, self.options, self.clock, self.layout
+        if o.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
+            return (*self.act(action, metrics), self.observations())
+        args, out = sim.step_arguments(self.to_physical(action))
+        B, N = sim.n_envs, sim.n_robots
+        rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
+        obs = np.empty((B, N, lay.size), dtype=np.float32)
+        _act_observe_kernel(
+            *args,
+            sim.epochs,
+            *c1.kernel_arguments(sim),
+            o.tracking_weight,
+            o.gamma_cap,
+            o.progress_weight,
+            o.collision_penalty,
+            clock.reached_at,
+            clock.settle,
+            clock.step_limit,
+            clock.terminate_on_collision,
+            lay.offsets,
+            lay.k_obstacles,
+            lay.k_robots,
+            lay.gamma_cap,
+            rewards,
+            terminated,
+            truncated,
+            obs,
+        )
+        rec = sim.commit(out)
+        self.base = c1.latest()
+        if metrics is not None:
+            metrics.update(rec, sim.dt)
+        return rec, rewards, terminated, truncated, obs
+
     def observations(self) -> np.ndarray:
         """``(B, N, layout.size)`` float32 observations of the current state."""
         return build_observations(self.sim, self.sim.record, self.c1.reference, self.base, self.layout)
@@ -526,3 +567,31 @@ def _outcome_kernel(
     """:func:`_reward_kernel` then :func:`_clock_kernel`, in one call from Python."""
     _reward_kernel(robot, team, collided, params, tracking_weight, gamma_cap, progress_weight, penalty, rewards)
     _clock_kernel(t, steps, team, collided, reached_at, settle, step_limit, on_collision, terminated, truncated)
+
+
+@jit
+def _act_observe_kernel(
+    active, action, pose, s, t, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, queue,
+    old_team, last_action, robot, team, collided, out_pose, out_action, out_t, out_steps,
+    epochs, stamp, ids, gains, ra, c1_active, c1_action, reference,
+    tracking_weight, gamma_cap, progress_weight, penalty, reached_at, settle, step_limit, on_collision,
+    layout, k_obs, k_rob, obs_gamma_cap, rewards, terminated, truncated, obs,
+):  # fmt: skip
+    """One control step of the serial kernels, in the order of ``FormationCore.act`` then
+    ``observations``: the simulator's step, C1 on the new state, the rewards and the episode
+    clock, the observations. The arguments are those of the kernels, in their order."""
+    _step_kernel(
+        active, action, pose, s, t, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, queue,
+        old_team, last_action, robot, team, collided, out_pose, out_action, out_t, out_steps,
+    )  # fmt: skip
+    count = _restamp(epochs, steps, stamp, ids)
+    if count:
+        _c1_kernel(ids[:count], out_pose, robot, params, gains, ra, c1_active, c1_action, reference)
+    _outcome_kernel(
+        robot, team, collided, out_t, out_steps, params, tracking_weight, gamma_cap, progress_weight, penalty,
+        reached_at, settle, step_limit, on_collision, rewards, terminated, truncated,
+    )  # fmt: skip
+    _obs_kernel(
+        out_pose, robot, team, params, obst, nobst, keys, out_steps, reference, out_action, c1_action, layout,
+        k_obs, k_rob, obs_gamma_cap, obs,
+    )  # fmt: skip

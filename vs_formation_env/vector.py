@@ -139,9 +139,9 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         core = self.core
-        rec, rewards, terminated, truncated = core.act(core.from_normalised(a), metrics=self.metrics)
+        rec, rewards, terminated, truncated, obs = core.act_observe(core.from_normalised(a), metrics=self.metrics)
         done_envs = np.flatnonzero(terminated | truncated)
-        obs = self._obs()
+        obs = self._to_slots(obs)
         per = 1 if self.centralised else self.n_robots
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         dones = np.zeros(self.num_envs, dtype=bool)
