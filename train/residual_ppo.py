@@ -95,9 +95,9 @@ class Args:
     """PPO epochs per rollout."""
     learning_rate: float = 3e-4
     """Adam learning rate (at the start, with ``--lr-schedule linear``)."""
-    lr_schedule: str = "constant"
-    """``constant``, or ``linear``: the learning rate falls linearly to 0 at ``--total-timesteps``, so
-    that the last updates barely move the policy."""
+    lr_schedule: str = "linear"
+    """``linear``: the learning rate falls linearly to 0 at ``--total-timesteps``, so that the last
+    updates barely move the policy; or ``constant``."""
     gamma: float = 0.995
     """Discount factor per decision: a horizon of 1 / (1 - gamma) = 200 decisions, 20 s at the default
     decision period of 10 x 10 ms (a detour round an obstacle pays off over tens of seconds)."""
