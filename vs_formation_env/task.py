@@ -343,7 +343,7 @@ class FormationCore:
         kernels serve (the single-env faces), the step, C1, the rewards with the episode clock and the
         observations run in one compiled call (:func:`_act_observe_kernel`): each call from Python
         costs about a microsecond, which is most of a one-env step."""
-        sim, c1, o, clock, lay = self.sim, self.c1, self.options, self.clock, self.layout
+        sim, c1, o, lay = self.sim, self.c1, self.options, self.layout
         if o.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
             return (*self.act(action, metrics), self.observations())
         args, out = sim.step_arguments(self.to_physical(action))
@@ -354,14 +354,7 @@ class FormationCore:
             *args,
             sim.epochs,
             *c1.kernel_arguments(sim),
-            o.tracking_weight,
-            o.gamma_cap,
-            o.progress_weight,
-            o.collision_penalty,
-            clock.reached_at,
-            clock.settle,
-            clock.step_limit,
-            clock.terminate_on_collision,
+            *self._outcome_arguments(),
             lay.offsets,
             lay.k_obstacles,
             lay.k_robots,
@@ -411,7 +404,6 @@ class FormationCore:
     def outcome(self, rec: StepRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(rewards (B, N), terminated (B,), truncated (B,))`` of the step that produced ``rec``:
         :meth:`rewards` and ``clock.update`` in one compiled call (one face step makes one)."""
-        o, clock = self.options, self.clock
         B, N = rec.collided.shape
         rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
         _outcome_kernel(
@@ -421,6 +413,17 @@ class FormationCore:
             rec.t,
             rec.steps,
             self.sim.params,
+            *self._outcome_arguments(),
+            rewards,
+            terminated,
+            truncated,
+        )
+        return rewards, terminated, truncated
+
+    def _outcome_arguments(self) -> tuple:
+        """The reward weights and the episode clock's arrays, in the order :func:`_outcome_kernel` takes them."""
+        o, clock = self.options, self.clock
+        return (
             o.tracking_weight,
             o.gamma_cap,
             o.progress_weight,
@@ -429,11 +432,7 @@ class FormationCore:
             clock.settle,
             clock.step_limit,
             clock.terminate_on_collision,
-            rewards,
-            terminated,
-            truncated,
         )
-        return rewards, terminated, truncated
 
     def rewards(self, rec: StepRecord) -> np.ndarray:
         """``(B, N)`` rewards of the step that produced ``rec`` (see the class docstring)."""
