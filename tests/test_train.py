@@ -481,7 +481,8 @@ def test_a_linear_learning_rate_falls_to_zero_and_never_below():
     rate = residual_ppo.learning_rate(residual_ppo.Args(lr_schedule="linear", learning_rate=4e-4))
     assert rate(1.0) == 4e-4 and rate(0.25) == pytest.approx(1e-4) and rate(0.0) == 0.0
     assert rate(-0.002) == 0.0  # the last whole rollout can end past --total-timesteps
-    assert residual_ppo.learning_rate(residual_ppo.Args(learning_rate=4e-4)) == 4e-4  # constant: the number
+    constant = residual_ppo.Args(learning_rate=4e-4, lr_schedule="constant")
+    assert residual_ppo.learning_rate(constant) == 4e-4  # the number itself
 
 
 def test_a_linear_learning_rate_survives_a_checkpoint_and_resume(tmp_path, capsys):

@@ -262,7 +262,7 @@ class FormationCore:
 
     def from_normalised(self, action: np.ndarray) -> np.ndarray:
         """(B, N, 2) actions in [-1, 1] -> env actions: times the limits (absolute) or as is (residual)."""
-        action = np.clip(action, -1.0, 1.0)
+        action = np.asarray(action).clip(-1.0, 1.0)  # the method: half np.clip's fixed cost
         if self.options.action_mode == "absolute":
             return action * self.limits()
         return action
@@ -277,7 +277,7 @@ class FormationCore:
         The simulator saturates to the limits, so no clip is needed here beyond the residual's.
         """
         if self.options.action_mode == "residual":
-            action = self.base + np.clip(action, -1.0, 1.0) * (self.options.residual_scale * self.limits())
+            action = self.base + np.asarray(action).clip(-1.0, 1.0) * (self.options.residual_scale * self.limits())
         if self.options.shield_clearance > 0.0:
             action = np.where(self.shielded()[..., None], self.base, action)
         return action
