@@ -11,6 +11,7 @@ term, observation option or episode rule goes here, once, and every face has it.
 from __future__ import annotations
 
 import dataclasses
+import operator
 from dataclasses import dataclass
 from typing import Any
 
@@ -68,14 +69,13 @@ ROBOT_INFO_KEYS = (
 #: path parameter s, its rate s', the time t, and whether s has reached the path's end.
 TEAM_INFO_KEYS = ("team_f_obj", "team_V", "team_F", "team_s", "team_sdot", "team_t", "team_at_end")
 _TEAM_COLUMNS = (T_FOBJ, T_V, T_F, T_S, T_SDOT)
+_team_columns = operator.itemgetter(*_TEAM_COLUMNS)  # a record row's values of those columns, in order
 
 
 def team_info(rec: StepRecord, b: int) -> dict:
     """The :data:`TEAM_INFO_KEYS` of env ``b`` of a step record, as Python numbers."""
     row = rec.team[b].tolist()
-    values = [row[c] for c in _TEAM_COLUMNS]
-    values += (rec.t.item(b), row[T_AT_END] != 0.0)  # team_t, team_at_end
-    return dict(zip(TEAM_INFO_KEYS, values, strict=True))
+    return dict(zip(TEAM_INFO_KEYS, (*_team_columns(row), rec.t.item(b), row[T_AT_END] != 0.0), strict=True))
 
 
 #: The range of each numeric :class:`EnvOptions` weight, ``name: (low, high, low excluded)``:
