@@ -1,3 +1,6 @@
+import dataclasses
+import re
+
 import gymnasium
 import numpy as np
 import pytest
@@ -501,11 +504,12 @@ def test_the_shield_applies_c1s_action_exactly():
     np.testing.assert_array_equal(e.core.sim.record.action[0], np.stack([c1[a] for a in e.possible_agents]))
 
 
-@pytest.mark.parametrize("scenario", ["paper_set2", "random_dynamic_train_7"])
+@pytest.mark.parametrize("scenario", ["paper_set2", "random_dynamic_train_7", "random_dynamic_train_5"])
 def test_an_env_started_from_a_snapshot_goes_on_bit_for_bit(scenario):
     """Everything that decides the future is in the snapshot: the poses, s, the clock, the delayed
-    commands, the noise key, C1's replanning memory (the dynamic level has every disturbance on)."""
-    kw = dict(action_mode="residual", include_c1_action=True)
+    commands, the noise key, the moving obstacles' table, C1's replanning memory (the dynamic level
+    has every disturbance on)."""
+    kw = dict(action_mode="residual", include_c1_action=True, observe_dynamics=True)
     a = vfe.parallel_env(scenario, **kw)
     a.reset(seed=3)
     rng = np.random.default_rng(0)
@@ -545,10 +549,47 @@ def test_bad_snapshots_are_refused_and_change_nothing():
         e.reset(options={"snapshot": {"pose": 0}})
     with pytest.raises(ValueError, match="'poses' and 'snapshot' exclude each other"):
         e.reset(options={"snapshot": e.snapshot(), "poses": np.zeros((3, 3))})
+    good = e.snapshot()
+    bad = {
+        "state.pose must hold finite numbers": dataclasses.replace(good.sim, pose=np.full((3, 3), np.nan)),
+        "state.s must be a finite number >= 0": dataclasses.replace(good.sim, s=-1.0),
+        "state.steps must be an integer in": dataclasses.replace(good.sim, steps=-5),
+        "state.key must be an integer in": dataclasses.replace(good.sim, key=-1),
+        "state.queue must be a float array of shape (1, 3, 2)": dataclasses.replace(
+            good.sim, queue=np.zeros((3, 3, 2))
+        ),
+        "state.team must hold no NaN": dataclasses.replace(good.sim, team=np.full_like(good.sim.team, np.nan)),
+        "state.scenario must be a Scenario": dataclasses.replace(good.sim, scenario="paper_set2"),
+    }
+    for message, state in bad.items():
+        with pytest.raises(ValueError, match=re.escape(message)):
+            e.reset(options={"snapshot": dataclasses.replace(good, sim=state)})
+    with pytest.raises(ValueError, match="snapshot.c1 must be C1's"):
+        e.reset(options={"snapshot": dataclasses.replace(good, c1=good.c1[:3])})
+    with pytest.raises(
+        ValueError, match=re.escape("snapshot.c1 reference must be a finite float array of shape (3, 5)")
+    ):
+        e.reset(options={"snapshot": dataclasses.replace(good, c1=(*good.c1[:3], np.zeros((2, 5))))})
+    with pytest.raises(ValueError, match="snapshot.reached_at must be a number >= 0"):
+        e.reset(options={"snapshot": dataclasses.replace(good, reached_at=float("nan"))})
+    slow = vfe.parallel_env("paper_set1", v_max=0.3)
+    with pytest.raises(ValueError, match=re.escape("(v_max, w_max, dt) must be the env's (0.3, 3.0, 0.01)")):
+        slow.reset(options={"snapshot": good})
     np.testing.assert_array_equal(e.core.observations()[0, 0], obs["robot_0"])  # still 20 steps in
     assert e.core.sim.steps[0] == 20
+    sim = vfe.FormationSim([vfe.get_scenario("paper_set1")] * 2)  # the simulator checks every state first
+    sim.reset(seed=0)
+    with pytest.raises(ValueError, match="state.pose must hold finite numbers"):
+        sim.restore([good.sim, bad["state.pose must hold finite numbers"]])
+    assert (sim.t == 0.0).all() and (sim.epochs == 1).all()
     with pytest.raises(RuntimeError, match="reset\\(\\) the env before taking a snapshot"):
         vfe.parallel_env("paper_set1").snapshot()
+    ended = vfe.parallel_env("paper_set1", max_steps=3)
+    ended.reset(seed=0)
+    for _ in range(3):
+        ended.step({r: np.zeros(2) for r in ended.agents})
+    with pytest.raises(RuntimeError, match="the episode has ended"):
+        ended.snapshot()
 
 
 @pytest.mark.parametrize("scenario", ["paper_set2", "random_dynamic_train_3"])

@@ -141,6 +141,8 @@ def test_field_mixture_draws_each_pool_by_its_weight_and_follows_new_weights():
     assert last.to_dict() == random_field(last.meta["level"], last.meta["seed"], "train", dt=0.02).to_dict()
     mix.weights = [0.0, 1.0]
     assert all(mix(rng).meta["level"] == "medium" for _ in range(50))
+    huge = FieldMixture([("easy", None), ("medium", None)], [1e308, 1e308])  # no overflow: half each
+    assert abs(sum(huge(rng).meta["level"] == "easy" for _ in range(200)) / 200 - 0.5) < 0.12
     again = pickle.loads(pickle.dumps(mix))
     assert (
         again.weights == (0.0, 1.0)
@@ -153,7 +155,11 @@ def test_field_mixture_draws_each_pool_by_its_weight_and_follows_new_weights():
 @pytest.mark.parametrize(
     "pools, weights, message",
     [
-        ([], [], "pools must name at least one"),
+        ([], [], "pools must be a non-empty list of \\(level, seeds\\) pairs"),
+        (None, [1], "pools must be a non-empty list"),
+        ([("medium",)], [1], "each pool must be a \\(level, seeds\\) pair"),
+        ([("medium", 5)], [1], "the seeds of pool 'medium' must be a list of seeds or None"),
+        ([("medium", None)], 1.0, "weights must be a list of 1 non-negative numbers"),
         ([("medium", None), ("hard", None)], [1, 1], "same number of robots"),
         ([("medium", [1_000_000])], [1], "seeds must be an integer in \\[0, 999999\\]"),
         ([("medium", [])], [1], "must not be empty"),

@@ -459,6 +459,8 @@ def test_hard_fields_are_those_where_c1_struggles(tmp_path, capsys):
     metrics, _ = vfe.rollout(vfe.FormationSim(fields), vfe.C1Policy(), seed=list(range(40)))
     struggles = [k for k, m in enumerate(metrics) if m["trapped_robots"] or not m["completed"] or m["collisions"]]
     assert hard == struggles and 0 < len(hard) < 40
+    assert not (tmp_path / "hard_seeds.json").exists()  # finding them writes nothing
+    residual_ppo.write_hard_seeds(a, hard)
     saved = json.loads((tmp_path / "hard_seeds.json").read_text())
     assert saved["seeds"] == hard and saved["screened"] == [0, 39] and saved["level"] == "medium"
     mix = residual_ppo.training_source(a, hard)
@@ -535,8 +537,15 @@ def test_a_vec_env_starts_a_share_of_its_resets_at_snapshots(tmp_path):
         v.start_from([], 0.5)
     four = vfe.parallel_env("paper_set3_n4")
     four.reset(seed=0)
-    with pytest.raises(ValueError, match="Snapshots \\(FormationCore.snapshot\\) of 3 robots"):
+    with pytest.raises(ValueError, match="a state of 4 robots cannot start an env of 3"):
         v.start_from([four.snapshot()], 0.5)
+    with pytest.raises(ValueError, match="seed must be an integer >= 0"):
+        v.start_from([snap], 1.0, seed=-1)  # checked before anything changes: still off
+    assert (v.reset() is not None) and (v.core.sim.t == 0.0).all()
+    fast = vfe.parallel_env("paper_set2", v_max=0.5)
+    fast.reset(seed=0)
+    with pytest.raises(ValueError, match="\\(v_max, w_max, dt\\) must be the env's \\(0.7, 3.0, 0.01\\)"):
+        v.start_from([fast.snapshot()], 0.5)
 
 
 def test_a_run_with_trapped_starts_trains(tmp_path, capsys):
@@ -546,3 +555,34 @@ def test_a_run_with_trapped_starts_trains(tmp_path, capsys):
     assert residual_ppo.main(flags) == 0
     err = capsys.readouterr().err
     assert "trapped starts, from" in err and "fields are hard" in err
+
+
+def test_a_failing_screen_writes_nothing_and_an_old_run_resumes_only_as_it_was(tmp_path, capsys):
+    out = tmp_path / "run"
+    flags = ["random_medium_train" if f == "random_easy_train" else f for f in SMALL]
+    assert residual_ppo.main(flags + ["--trapped-starts", "0.5", "--hard-pool", "1", "--out", str(out)]) == 2
+    assert "C1 struggles on none of the first 1 training fields" in capsys.readouterr().err
+    assert not out.exists()
+    # a run saved before --lr-schedule existed trained at a constant rate: its resume must say so
+    old = tmp_path / "old"
+    assert residual_ppo.main(SMALL + ["--lr-schedule", "constant", "--total-timesteps", "600", "--out", str(old)]) == 0
+    config = json.loads((old / "config.json").read_text())
+    del config["lr_schedule"]
+    (old / "config.json").write_text(json.dumps(config))
+    assert residual_ppo.main(SMALL + ["--total-timesteps", "1200", "--resume", "--out", str(old)]) == 2
+    assert "--lr-schedule 'constant' -> 'linear'" in capsys.readouterr().err
+    resumed = SMALL + ["--lr-schedule", "constant", "--total-timesteps", "1200", "--resume", "--out", str(old)]
+    assert residual_ppo.main(resumed) == 0
+
+
+def test_a_resumed_curriculum_starts_from_the_weights_it_had_reached(tmp_path, monkeypatch):
+    out = str(tmp_path / "run")
+    flags = ["random_medium_train" if f == "random_easy_train" else f for f in SMALL]
+    flags += ["--curriculum", "easy", "--curriculum-steps", "300", "--out", out]  # easy -> medium by step 300
+    assert residual_ppo.main(flags + ["--total-timesteps", "600"]) == 0
+    made = []
+    make = residual_ppo.make_venv
+    monkeypatch.setattr(residual_ppo, "make_venv", lambda *a, **k: made.append(make(*a, **k)) or made[-1])
+    assert residual_ppo.main(flags + ["--total-timesteps", "900", "--resume"]) == 0  # one rollout of 0.5 s
+    fields = made[0][0].venv.core.sim.scenarios  # drawn at the resumed run's first reset; none has ended
+    assert {sc.meta["level"] for sc in fields} == {"medium"}

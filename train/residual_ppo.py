@@ -209,6 +209,10 @@ RESUMABLE = frozenset(
 )
 
 
+#: What a run saved before a flag existed did, for the flags that came later: a resume must match it.
+BEFORE_THE_FLAG = {"lr_schedule": "constant", "hard_fraction": 0.0, "trapped_starts": 0.0, "curriculum": ""}
+
+
 def check_args(a: Args) -> None:
     """Every flag in its range (a ValueError naming the flag and what is allowed), before anything runs."""
     if a.action_mode not in ("residual", "absolute"):
@@ -279,9 +283,10 @@ def check_mixture(a: Args) -> None:
 
 
 def hard_seeds(a: Args) -> list[int]:
-    """The ``--hard-fraction`` fields: the first ``--hard-pool`` training seeds of the level on which
-    C1 leaves a robot trapped, the run unfinished or a collision. Found once (a batched C1 run) and
-    kept in ``<out>/hard_seeds.json``, which a resumed run reads back."""
+    """The fields of ``--hard-fraction`` and ``--trapped-starts``: the first ``--hard-pool`` training
+    seeds of the level on which C1 leaves a robot trapped, the run unfinished or a collision. Found
+    by a batched C1 run, or read back from ``<out>/hard_seeds.json`` on ``--resume``. Writes nothing
+    (:func:`write_hard_seeds` does, once the run has started)."""
     from vs_formation_env import FormationSim, random_field, rollout
     from vs_formation_env.controllers import C1Policy
 
@@ -300,18 +305,23 @@ def hard_seeds(a: Args) -> list[int]:
         k for k, m in zip(seeds, metrics, strict=True) if m["trapped_robots"] or not m["completed"] or m["collisions"]
     ]
     if not hard:
-        raise ValueError(f"--hard-fraction: C1 struggles on none of the first {a.hard_pool} fields; raise --hard-pool")
-    write_json(
-        path,
-        {
-            "level": level,
-            "screened": [lo, lo + a.hard_pool - 1],
-            "rule": "C1 leaves a robot trapped, the run unfinished, or a collision",
-            "seeds": hard,
-        },
-    )
+        raise ValueError(f"C1 struggles on none of the first {a.hard_pool} training fields; raise --hard-pool")
     print(f"{len(hard)} of {len(seeds)} fields are hard (hard_seeds.json)", file=sys.stderr, flush=True)
     return hard
+
+
+def write_hard_seeds(a: Args, hard: list[int]) -> None:
+    """``<out>/hard_seeds.json``: the hard fields and how they were found (read back on resume)."""
+    lo = SPLITS["train"][0]
+    write_json(
+        os.path.join(a.out, "hard_seeds.json"),
+        {
+            "level": parse_random_name(a.scenario).level,
+            "screened": [lo, lo + a.hard_pool - 1],
+            "rule": "C1 leaves a robot trapped, the run unfinished, or a collision",
+            "seeds": list(hard),
+        },
+    )
 
 
 def trapped_starts(a: Args, hard: list[int]) -> list:
@@ -325,7 +335,7 @@ def trapped_starts(a: Args, hard: list[int]) -> list:
     fields = [random_field(level, k, "train", **overrides) for k in hard]
     snaps = [x for x in trapped_snapshots(fields) if x is not None]
     if not snaps:
-        raise ValueError("--trapped-starts: C1 ends trapped on none of the hard fields; raise --hard-pool")
+        raise ValueError(f"--trapped-starts: C1 ends trapped on none of the {len(hard)} hard fields; raise --hard-pool")
     print(f"{len(snaps)} trapped starts, from {len(hard)} hard fields", file=sys.stderr, flush=True)
     return snaps
 
@@ -365,7 +375,7 @@ def check_out(a: Args) -> None:
             raise ValueError(f"--resume: {a.out!r} holds no run to continue (no config.json and checkpoints/last.zip)")
         with open(config, encoding="utf-8") as fh:
             saved = json.load(fh)
-        refuse_changed_flags(a, saved, RESUMABLE)
+        refuse_changed_flags(a, {**BEFORE_THE_FLAG, **saved}, RESUMABLE)
     elif os.path.isfile(config) and not a.force:
         raise ValueError(f"--out {a.out!r} already holds a run; pass --resume to continue it or --force to start over")
 
@@ -398,27 +408,34 @@ def run_config(a: Args) -> dict:
     return {**dataclasses.asdict(a), "scenario_overrides": overrides, "env_options": options.to_dict()}
 
 
-def make_venv(a: Args):
-    """``(VecMonitor over the training FormationVecEnv, its FieldMixture or None)``."""
+def make_venv(a: Args, hard: list[int] | None = None, starts: list | None = None, start_seed: int | None = None):
+    """``(VecMonitor over the training FormationVecEnv, its FieldMixture or None)``.
+
+    :param hard: :func:`hard_seeds` (found here when needed and not given).
+    :param starts: :func:`trapped_starts` (likewise).
+    :param start_seed: the seed of the trapped-start draws (default ``--seed``)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from vs_formation_env.vector import FormationVecEnv
 
     overrides, options = task_of(a)
-    hard = hard_seeds(a) if a.hard_fraction or a.trapped_starts else None
+    if hard is None and (a.hard_fraction or a.trapped_starts):
+        hard = hard_seeds(a)
     source = training_source(a, hard)
     kw = {} if isinstance(source, FieldMixture) else overrides  # a mixture carries the overrides itself
     venv = FormationVecEnv(source, n_envs=a.n_envs, centralised=a.centralised, **kw, **options.to_dict())
     venv.seed(a.seed)
     if a.trapped_starts:
-        venv.start_from(trapped_starts(a, hard), a.trapped_starts, seed=a.seed)
+        starts = trapped_starts(a, hard) if starts is None else starts
+        venv.start_from(starts, a.trapped_starts, seed=a.seed if start_seed is None else start_seed)
     return VecMonitor(venv), source if isinstance(source, FieldMixture) else None
 
 
 def learning_rate(a: Args):
     """SB3's ``learning_rate``: the number, or for ``--lr-schedule linear`` a function of the progress
-    remaining (1 at the start, 0 at ``--total-timesteps``; SB3 computes it from the run's total, so a
-    resumed run follows the same line)."""
+    remaining (1 at the start, 0 at ``--total-timesteps``). SB3 computes the progress from the run's
+    total, so a resumed run with the same total follows the same line, and one with a larger total
+    follows the line to the new total (the rate rises at the resume)."""
     if a.lr_schedule == "constant":
         return a.learning_rate
     return LinearRate(a.learning_rate)
@@ -661,11 +678,19 @@ def train(a: Args) -> int:
     check_args(a)
     check_out(a)
     torch.set_num_threads(a.torch_threads)
+    ckpt = os.path.join(a.out, "checkpoints", "last.zip")
+    # what can fail on the task is done before anything is written
+    hard = hard_seeds(a) if a.hard_fraction or a.trapped_starts else None
+    starts = trapped_starts(a, hard) if a.trapped_starts else None
+    steps_done = load_model(ckpt, device="cpu").num_timesteps if a.resume else 0
     os.makedirs(a.out, exist_ok=True)
     if not a.resume and os.path.isdir(os.path.join(a.out, "eval")):  # --force: no stale candidates for --select
         shutil.rmtree(os.path.join(a.out, "eval"))
-    ckpt = os.path.join(a.out, "checkpoints", "last.zip")
-    venv, mixture = make_venv(a)
+    if hard is not None:
+        write_hard_seeds(a, hard)
+    venv, mixture = make_venv(a, hard, starts, start_seed=resume_seed(a, steps_done) if a.resume else None)
+    if mixture is not None:  # a resumed curriculum draws its first fields by the weights it had reached
+        mixture.weights = mixture_weights(a, steps_done)
     if a.resume:
         model = load_model(ckpt, env=venv, device="cpu", tensorboard_log=os.path.join(a.out, "tb"))
         model.get_env().seed(resume_seed(a, model.num_timesteps))

@@ -24,7 +24,7 @@ from .record import (
 )
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, Snapshot, split_overrides, team_info
+from .task import EnvOptions, FormationCore, Snapshot, check_fits, check_snapshot, fit_of, split_overrides, team_info
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
 STATE_POS_RANGE = 1000.0
@@ -119,6 +119,7 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         self.possible_agents = [f"robot_{i}" for i in range(sc.n_robots)]
         self.agents: list[str] = []
         self._live: frozenset[str] = frozenset()
+        self._fit = fit_of(sc)  # what a snapshot's scenario must share with this env's spaces
         lo, hi = self.options.layout.bounds(sc.v_max, sc.w_max)
         self._obs_space = spaces.Box(lo, hi, dtype=np.float32)
         if self.options.action_mode == "residual":
@@ -166,11 +167,11 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
                 raise ValueError(
                     f"reset option 'snapshot' must be a snapshot() of an env, got {type(snapshot).__name__}"
                 )
-            if snapshot.sim.scenario.n_robots != len(self.possible_agents):
-                raise ValueError(
-                    f"reset option 'snapshot': a state of {snapshot.sim.scenario.n_robots} robots cannot start an "
-                    f"env of {len(self.possible_agents)}"
-                )
+            try:
+                check_snapshot(snapshot, len(self.possible_agents))
+                check_fits(snapshot.sim.scenario, self._fit)
+            except ValueError as exc:
+                raise ValueError(f"reset option 'snapshot': {exc}") from None
             self.core.reset(seed=seed)  # the seed seeds the resets after this one
             rec = self.core.restore([snapshot])
         else:
@@ -269,10 +270,12 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
 
     def snapshot(self):
         """The env's whole state now, for ``reset(options={"snapshot": ...})`` of this or another env
-        of the same number of robots: it then goes on bit for bit as this one would, under the same
-        actions (a :class:`~vs_formation_env.task.Snapshot`; holds copies)."""
+        with as many robots, the same limits and the same dt: it then goes on bit for bit as this one
+        would, under the same actions (a :class:`~vs_formation_env.task.Snapshot`; holds copies)."""
         if self.core.sim.record is None:
             raise RuntimeError("reset() the env before taking a snapshot")
+        if self._done:
+            raise RuntimeError("the episode has ended: take a snapshot before it ends (or after the next reset)")
         return self.core.snapshot(0)
 
     def baseline_actions(self) -> dict:

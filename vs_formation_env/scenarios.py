@@ -285,13 +285,17 @@ class FieldMixture:
     def __init__(self, pools, weights, split: str = "train", **overrides):
         self.split = check_choice("split", split, tuple(SPLITS))
         self.lo, self.hi = SPLITS[split]
-        pools = list(pools)
-        if not pools:
-            raise ValueError("pools must name at least one (level, seeds) pool")
+        if not isinstance(pools, (list, tuple)) or not pools:
+            raise ValueError("pools must be a non-empty list of (level, seeds) pairs")
         self.pools = []
-        for level, seeds in pools:
+        for pool in pools:
+            if not isinstance(pool, (list, tuple)) or len(pool) != 2:
+                raise ValueError(f"each pool must be a (level, seeds) pair, got {pool!r}")
+            level, seeds = pool
             check_choice("level", level, tuple(LEVELS))
             if seeds is not None:
+                if not isinstance(seeds, (list, tuple, range, np.ndarray)):
+                    raise ValueError(f"the seeds of pool {level!r} must be a list of seeds or None, got {seeds!r}")
                 seeds = tuple(check_int("seeds", v, low=self.lo, high=self.hi - 1) for v in seeds)
                 if not seeds:
                     raise ValueError(f"the seeds of pool {level!r} must not be empty (None is the whole split)")
@@ -311,11 +315,14 @@ class FieldMixture:
 
     @weights.setter
     def weights(self, weights) -> None:
+        if not isinstance(weights, (list, tuple, np.ndarray)):
+            raise ValueError(f"weights must be a list of {len(self.pools)} non-negative numbers, got {weights!r}")
         w = tuple(check_number("weights", v, low=0.0) for v in weights)
         if len(w) != len(self.pools) or not any(w):
             raise ValueError(f"weights must be {len(self.pools)} non-negative numbers, not all zero; got {w}")
+        top = max(w)  # scaled first, so that no sum overflows
         self._weights = w
-        self._cumulative = np.cumsum(w) / sum(w)
+        self._cumulative = np.cumsum([v / top for v in w]) / sum(v / top for v in w)
 
     def __call__(self, rng: np.random.Generator) -> Scenario:
         k = min(int(np.searchsorted(self._cumulative, rng.random(), side="right")), len(self.pools) - 1)

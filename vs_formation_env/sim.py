@@ -516,6 +516,50 @@ class EnvState:
     team: np.ndarray  # (N_TEAM_COLS,)
     collided: np.ndarray  # (N,)
     action: np.ndarray  # (N, 2), the applied action of the step
+    obstacles: np.ndarray  # (M, N_OBSTACLE_COLS), the obstacle table at t (moving obstacles move)
+
+
+#: ``EnvState`` arrays: name -> (shape from (N, M, delay), may hold inf (a record's "nothing to be
+#: clear of", a huge Gamma), dtype kind). Nothing may hold NaN.
+_STATE_ARRAYS = {
+    "pose": (lambda n, m, d: (n, 3), False, "f"),
+    "last_action": (lambda n, m, d: (n, 2), False, "f"),
+    "queue": (lambda n, m, d: (d + 1, n, 2), False, "f"),
+    "robot": (lambda n, m, d: (n, N_ROBOT_COLS), True, "f"),
+    "team": (lambda n, m, d: (N_TEAM_COLS,), True, "f"),
+    "collided": (lambda n, m, d: (n,), False, "b"),
+    "action": (lambda n, m, d: (n, 2), False, "f"),
+    "obstacles": (lambda n, m, d: (m, N_OBSTACLE_COLS), False, "f"),
+}
+
+
+def check_state(x, n_robots: int) -> None:
+    """A ValueError naming the first field of ``x`` that is not an :class:`EnvState` of ``n_robots``
+    robots as :meth:`FormationSim.state` makes one: types, shapes, finite numbers (a record's
+    columns may be inf, never NaN), ``s, t >= 0``, ``steps >= 0``, a 64-bit key."""
+    if not isinstance(x, EnvState):
+        raise ValueError(f"a state must be an EnvState (FormationSim.state), got {type(x).__name__}")
+    if not isinstance(x.scenario, Scenario):
+        raise ValueError(f"state.scenario must be a Scenario, got {type(x.scenario).__name__}")
+    if x.scenario.n_robots != n_robots:
+        raise ValueError(f"a state of {x.scenario.n_robots} robots cannot start an env of {n_robots}")
+    for name in ("s", "t"):
+        v = getattr(x, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not 0.0 <= v < math.inf:
+            raise ValueError(f"state.{name} must be a finite number >= 0, got {v!r}")
+    for name, high in (("steps", 2**62), ("key", 2**64 - 1)):
+        v = getattr(x, name)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v <= high:
+            raise ValueError(f"state.{name} must be an integer in [0, {high}], got {v!r}")
+    n, m, d = n_robots, len(x.scenario.obstacles), x.scenario.actuation_delay
+    for name, (shape_of, inf_ok, kind) in _STATE_ARRAYS.items():
+        v, shape = getattr(x, name), shape_of(n, m, d)
+        if not isinstance(v, np.ndarray) or v.shape != shape or v.dtype.kind != kind:
+            got = f"{v.dtype} {v.shape}" if isinstance(v, np.ndarray) else type(v).__name__
+            what = "bool" if kind == "b" else "float"
+            raise ValueError(f"state.{name} must be a {what} array of shape {shape}, got {got}")
+        if kind == "f" and (np.isnan(v).any() if inf_ok else not np.isfinite(v).all()):
+            raise ValueError(f"state.{name} must hold {'no NaN' if inf_ok else 'finite numbers'}")
 
 
 class FormationSim:
@@ -648,7 +692,7 @@ class FormationSim:
         b = self._check_ids([b])[0]
         if self.record is None:
             raise RuntimeError("call reset() before state()")
-        rec, delay = self.record, self.scenarios[b].actuation_delay
+        rec, delay, m = self.record, self.scenarios[b].actuation_delay, int(self._nobst[b])
         return EnvState(
             self.scenarios[b],
             self.pose[b].copy(),
@@ -662,6 +706,7 @@ class FormationSim:
             rec.team[b].copy(),
             rec.collided[b].copy(),
             rec.action[b].copy(),
+            self._obst[b, :m].copy(),
         )
 
     def restore(self, states: Sequence[EnvState], env_ids: Sequence[int] | None = None) -> StepRecord:
@@ -672,12 +717,10 @@ class FormationSim:
         if self.record is None:
             raise RuntimeError("call reset() before restore()")
         ids = self._check_ids(env_ids)
-        states = list(states) if isinstance(states, (list, tuple)) else None
-        if states is None or len(states) != len(ids) or not all(isinstance(x, EnvState) for x in states):
+        if not isinstance(states, (list, tuple)) or len(states) != len(ids):
             raise ValueError(f"states must be a list of {len(ids)} EnvState (FormationSim.state), one per env")
-        for x in states:
-            if x.scenario.n_robots != self.n_robots:
-                raise ValueError(f"a state of {x.scenario.n_robots} robots cannot start an env of {self.n_robots}")
+        for x in states:  # every state is checked before anything changes
+            check_state(x, self.n_robots)
         rec = self.record
         robot, team, collided = rec.robot.copy(), rec.team.copy(), rec.collided.copy()
         action = rec.action.copy()
@@ -688,6 +731,7 @@ class FormationSim:
             self._queue[b] = 0.0
             self._queue[b, : x.queue.shape[0]] = x.queue
             self._keys[b] = np.uint64(x.key)
+            self._obst[b, : x.obstacles.shape[0]] = x.obstacles
             self.epochs[b] += 1
             robot[b], team[b], collided[b], action[b] = x.robot, x.team, x.collided, x.action
         self.record = StepRecord(robot, team, collided, self.pose.copy(), action, self.t.copy(), self.steps.copy())

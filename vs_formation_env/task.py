@@ -43,7 +43,7 @@ from .record import (
     T_V,
     StepRecord,
 )
-from .sim import EnvState, FormationSim, _step_kernel
+from .sim import EnvState, FormationSim, _step_kernel, check_state
 
 #: ``absolute``: the action is (v, w); ``residual``: a correction added to C1's action.
 ACTION_MODES = ("absolute", "residual")
@@ -238,10 +238,14 @@ class FormationCore:
 
     def restore(self, snapshots, env_ids=None) -> StepRecord:
         """Start the envs ``env_ids`` (default: all) at ``snapshots`` (one each): they go on bit for
-        bit as the envs the snapshots were taken from, under the same actions."""
-        snapshots = list(snapshots) if isinstance(snapshots, (list, tuple)) else None
-        if snapshots is None or not all(isinstance(x, Snapshot) for x in snapshots):
-            raise ValueError("snapshots must be a list of Snapshot (FormationCore.snapshot), one per env")
+        bit as the envs the snapshots were taken from, under the same actions. Every snapshot is
+        checked (:func:`check_snapshot`) before anything changes."""
+        if not isinstance(snapshots, (list, tuple)):
+            raise ValueError(
+                f"snapshots must be a list of Snapshot (FormationCore.snapshot), got {type(snapshots).__name__}"
+            )
+        for x in snapshots:
+            check_snapshot(x, self.sim.n_robots)
         rec = self.sim.restore([x.sim for x in snapshots], env_ids)
         ids = list(range(self.sim.n_envs)) if env_ids is None else self.sim._check_ids(env_ids)
         self.c1.restore(self.sim, ids, [x.c1 for x in snapshots])
@@ -463,6 +467,8 @@ def trapped_snapshots(scenarios: list, seed: int = 0) -> list[Snapshot | None]:
     """
     from .metrics import EpisodeMetrics
 
+    if not isinstance(scenarios, (list, tuple)) or not scenarios:
+        raise ValueError(f"scenarios must be a non-empty list of Scenarios, got {type(scenarios).__name__}")
     core = FormationCore(list(scenarios), len(scenarios), EnvOptions(action_mode="residual"))
     rec = core.reset(seed=seed)
     metrics = EpisodeMetrics(core.sim.n_envs, core.sim.n_robots)
@@ -474,15 +480,48 @@ def trapped_snapshots(scenarios: list, seed: int = 0) -> list[Snapshot | None]:
     while running.any():
         _, _, terminated, truncated = core.act(zero, metrics=metrics, active=running)
         now = metrics.trapped
-        for b, i in zip(*np.nonzero(now & ~before), strict=True):
+        going = running & ~(terminated | truncated)  # a snapshot of an ended run would start ended
+        for b, i in zip(*np.nonzero((now & ~before) & going[:, None]), strict=True):
             onsets[b][int(i)] = core.snapshot(int(b))
         before = now
-        running &= ~(terminated | truncated)
+        running = going
     out: list[Snapshot | None] = []
     for b in range(core.sim.n_envs):
         stuck = [onsets[b][int(i)] for i in np.flatnonzero(before[b]) if int(i) in onsets[b]]
         out.append(max(stuck, key=lambda x: x.sim.steps) if stuck else None)  # the last spell to begin
     return out
+
+
+def fit_of(sc) -> tuple[float, float, float]:
+    """What a scenario must share with an env's spaces and clock for a snapshot of it to start
+    there: ``(v_max, w_max, dt)`` (the action and observation bounds, the control period)."""
+    return (sc.v_max, sc.w_max, sc.dt)
+
+
+def check_fits(sc, fit: tuple) -> None:
+    """A ValueError unless scenario ``sc`` has the ``fit_of`` an env's scenario, ``fit``."""
+    if fit_of(sc) != tuple(fit):
+        raise ValueError(f"its scenario's (v_max, w_max, dt) must be the env's {tuple(fit)}, got {fit_of(sc)}")
+
+
+def check_snapshot(x, n_robots: int) -> None:
+    """A ValueError naming the first part of ``x`` that is not a :class:`Snapshot` of ``n_robots``
+    robots as :meth:`FormationCore.snapshot` makes one (the simulator's part: ``sim.check_state``)."""
+    if not isinstance(x, Snapshot):
+        raise ValueError(f"a snapshot must be a Snapshot (FormationCore.snapshot), got {type(x).__name__}")
+    check_state(x.sim, n_robots)
+    shapes = ((n_robots, 3), (n_robots,), (n_robots, 2), (n_robots, 5))  # R_a, active, action, reference
+    c1 = x.c1
+    if not isinstance(c1, tuple) or len(c1) != 4 or not all(isinstance(v, np.ndarray) for v in c1):
+        raise ValueError("snapshot.c1 must be C1's (R_a, active, action, reference) arrays (C1Policy.state)")
+    for name, v, shape in zip(("R_a", "active", "action", "reference"), c1, shapes, strict=True):
+        kind = "b" if name == "active" else "f"
+        if v.shape != shape or v.dtype.kind != kind or (kind == "f" and not np.isfinite(v).all()):
+            what = "a bool" if kind == "b" else "a finite float"
+            raise ValueError(f"snapshot.c1 {name} must be {what} array of shape {shape}")
+    r = x.reached_at
+    if isinstance(r, bool) or not isinstance(r, (int, float, np.floating)) or not r >= 0.0:  # inf: not yet
+        raise ValueError(f"snapshot.reached_at must be a number >= 0 (inf: not yet), got {r!r}")
 
 
 @dataclass(frozen=True, eq=False)

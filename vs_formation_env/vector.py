@@ -32,7 +32,7 @@ from .config import check_choice, check_int, check_number
 from .metrics import EpisodeMetrics
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, Snapshot, split_overrides
+from .task import EnvOptions, FormationCore, Snapshot, check_fits, check_snapshot, fit_of, split_overrides
 
 
 class FormationVecEnv(DrawsFrames, VecEnv):
@@ -63,6 +63,7 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         self.n_formations, self.n_robots = self.core.sim.n_envs, self.core.sim.n_robots
         self.centralised = bool(centralised)
         sc = self.core.sim.scenarios[0]
+        self._fit = fit_of(sc)  # what a start_from snapshot's scenario must share with the spaces
         lo, hi = self.core.layout.bounds(sc.v_max, sc.w_max)
         per = 1 if not centralised else self.n_robots
         obs_space = spaces.Box(np.tile(lo, per), np.tile(hi, per), dtype=np.float32)
@@ -84,14 +85,18 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         got trapped) instead of a fresh field: exploration where the baseline struggles. Its episode
         goes on from there (the snapshot's clock, ``s`` and C1 memory). ``fraction`` 0 turns it off."""
         fraction = check_number("fraction", fraction, low=0.0, high=1.0)
-        snapshots = list(snapshots)
+        seed = check_int("seed", seed, low=0)
+        if not isinstance(snapshots, (list, tuple)):
+            raise ValueError(f"snapshots must be a list of Snapshots, got {type(snapshots).__name__}")
         if fraction > 0.0 and not snapshots:
             raise ValueError("snapshots must not be empty when fraction > 0")
-        for x in snapshots:
-            if not isinstance(x, Snapshot) or x.sim.scenario.n_robots != self.n_robots:
+        for x in snapshots:  # every one is checked before anything changes
+            if not isinstance(x, Snapshot):
                 raise ValueError(f"snapshots must be Snapshots (FormationCore.snapshot) of {self.n_robots} robots")
-        self._starts, self._start_fraction = snapshots, fraction
-        self._start_rng = np.random.default_rng(check_int("seed", seed, low=0))
+            check_snapshot(x, self.n_robots)
+            check_fits(x.sim.scenario, self._fit)
+        self._starts, self._start_fraction = list(snapshots), fraction
+        self._start_rng = np.random.default_rng(seed)
 
     def _restart(self, env_ids: np.ndarray) -> None:
         """After a reset of ``env_ids``: start the share :meth:`start_from` asks for at snapshots."""
