@@ -287,19 +287,17 @@ def hard_seeds(a: Args) -> list[int]:
     seeds of the level on which C1 leaves a robot trapped, the run unfinished or a collision. Found
     by a batched C1 run, or read back from ``<out>/hard_seeds.json`` on ``--resume``. Writes nothing
     (:func:`write_hard_seeds` does, once the run has started)."""
-    from vs_formation_env import FormationSim, random_field, rollout
+    from vs_formation_env import FormationSim, rollout
     from vs_formation_env.controllers import C1Policy
 
     path = os.path.join(a.out, "hard_seeds.json")
     if a.resume and os.path.isfile(path):
         with open(path, encoding="utf-8") as fh:
             return list(json.load(fh)["seeds"])
-    level = parse_random_name(a.scenario).level
     lo = SPLITS["train"][0]
     seeds = list(range(lo, lo + a.hard_pool))
     print(f"running C1 on {len(seeds)} training fields to find the hard ones ...", file=sys.stderr, flush=True)
-    overrides, _ = task_of(a)
-    sim = FormationSim([random_field(level, k, "train", **overrides) for k in seeds])
+    sim = FormationSim(training_fields(a, seeds))
     metrics, _ = rollout(sim, C1Policy(), seed=seeds)
     hard = [
         k for k, m in zip(seeds, metrics, strict=True) if m["trapped_robots"] or not m["completed"] or m["collisions"]
@@ -308,6 +306,14 @@ def hard_seeds(a: Args) -> list[int]:
         raise ValueError(f"C1 struggles on none of the first {a.hard_pool} training fields; raise --hard-pool")
     print(f"{len(hard)} of {len(seeds)} fields are hard (hard_seeds.json)", file=sys.stderr, flush=True)
     return hard
+
+
+def training_fields(a: Args, seeds) -> list:
+    """The training split's fields ``seeds`` of ``--scenario``'s level, under the run's overrides."""
+    from vs_formation_env import random_field
+
+    level, (overrides, _) = parse_random_name(a.scenario).level, task_of(a)
+    return [random_field(level, k, "train", **overrides) for k in seeds]
 
 
 def write_hard_seeds(a: Args, hard: list[int]) -> None:
@@ -327,13 +333,9 @@ def write_hard_seeds(a: Args, hard: list[int]) -> None:
 def trapped_starts(a: Args, hard: list[int]) -> list:
     """The ``--trapped-starts`` snapshots: C1 run on the hard fields, each taken where a robot's
     last trapped spell began (deterministic, so a resumed run rebuilds the same ones)."""
-    from vs_formation_env import random_field
     from vs_formation_env.task import trapped_snapshots
 
-    level = parse_random_name(a.scenario).level
-    overrides, _ = task_of(a)
-    fields = [random_field(level, k, "train", **overrides) for k in hard]
-    snaps = [x for x in trapped_snapshots(fields) if x is not None]
+    snaps = [x for x in trapped_snapshots(training_fields(a, hard)) if x is not None]
     if not snaps:
         raise ValueError(f"--trapped-starts: C1 ends trapped on none of the {len(hard)} hard fields; raise --hard-pool")
     print(f"{len(snaps)} trapped starts, from {len(hard)} hard fields", file=sys.stderr, flush=True)
@@ -639,7 +641,7 @@ def select_model(a: Args, steps: int) -> dict:
     Writes ``eval/selection.json`` and returns it."""
     root = os.path.join(a.out, "eval")
     candidates = []
-    for name in sorted(os.listdir(root)) if os.path.isdir(root) else []:
+    for name in os.listdir(root) if os.path.isdir(root) else []:  # ordered by steps below
         folder = os.path.join(root, name)
         results, weights = os.path.join(folder, "results.json"), os.path.join(folder, "model.zip")
         if not (os.path.isfile(results) and os.path.isfile(weights)):
@@ -682,7 +684,8 @@ def train(a: Args) -> int:
     # what can fail on the task is done before anything is written
     hard = hard_seeds(a) if a.hard_fraction or a.trapped_starts else None
     starts = trapped_starts(a, hard) if a.trapped_starts else None
-    steps_done = load_model(ckpt, device="cpu").num_timesteps if a.resume else 0
+    resumed = load_model(ckpt, device="cpu", tensorboard_log=os.path.join(a.out, "tb")) if a.resume else None
+    steps_done = resumed.num_timesteps if resumed is not None else 0
     os.makedirs(a.out, exist_ok=True)
     if not a.resume and os.path.isdir(os.path.join(a.out, "eval")):  # --force: no stale candidates for --select
         shutil.rmtree(os.path.join(a.out, "eval"))
@@ -691,9 +694,10 @@ def train(a: Args) -> int:
     venv, mixture = make_venv(a, hard, starts, start_seed=resume_seed(a, steps_done) if a.resume else None)
     if mixture is not None:  # a resumed curriculum draws its first fields by the weights it had reached
         mixture.weights = mixture_weights(a, steps_done)
-    if a.resume:
-        model = load_model(ckpt, env=venv, device="cpu", tensorboard_log=os.path.join(a.out, "tb"))
-        model.get_env().seed(resume_seed(a, model.num_timesteps))
+    if resumed is not None:
+        model = resumed
+        model.set_env(venv)  # checks the spaces and the number of envs, as loading with env= does
+        model.get_env().seed(resume_seed(a, steps_done))
     else:
         model = new_model(a, venv)
     write_json(os.path.join(a.out, CONFIG_NAME), run_config(a))

@@ -326,12 +326,15 @@ class _BatchedPolicy:
         """Actions ``(B, N, 2)`` in physical units for the simulator's current state."""
         if sim.record is None:
             raise RuntimeError("reset the simulator before asking for actions")
-        if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
-            raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
+        self._check_reset_for(sim)
         count = _restamp(sim.epochs, sim.steps, self._stamp, self._ids)
         if count:
             self._compute(sim, self._ids[:count])
         return self._action.copy()
+
+    def _check_reset_for(self, sim: FormationSim) -> None:
+        if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
+            raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
 
     def _allocate(self, shape) -> None:
         pass
@@ -387,8 +390,7 @@ class C1Policy(_BatchedPolicy):
         caller that runs C1 inside a compiled call of its own (``FormationCore.act_observe``):
         ``(stamp, scratch ids, gains, R_a, active, action, reference)``. :meth:`latest` then gives
         the actions."""
-        if self._action.shape[:2] != (sim.n_envs, sim.n_robots):
-            raise RuntimeError(f"{type(self).__name__}.reset(sim) must be called for this simulator first")
+        self._check_reset_for(sim)
         return self._stamp, self._ids, self._garr, self._ra, self._active, self._action, self.reference
 
     def latest(self) -> np.ndarray:

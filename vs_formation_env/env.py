@@ -24,7 +24,7 @@ from .record import (
 )
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, Snapshot, check_fits, check_snapshot, fit_of, split_overrides, team_info
+from .task import EnvOptions, FormationCore, Snapshot, check_snapshot, fit_of, split_overrides, team_info
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
 STATE_POS_RANGE = 1000.0
@@ -168,8 +168,7 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
                     f"reset option 'snapshot' must be a snapshot() of an env, got {type(snapshot).__name__}"
                 )
             try:
-                check_snapshot(snapshot, len(self.possible_agents))
-                check_fits(snapshot.sim.scenario, self._fit)
+                check_snapshot(snapshot, len(self.possible_agents), self._fit)
             except ValueError as exc:
                 raise ValueError(f"reset option 'snapshot': {exc}") from None
             self.core.reset(seed=seed)  # the seed seeds the resets after this one

@@ -320,9 +320,10 @@ class FieldMixture:
         w = tuple(check_number("weights", v, low=0.0) for v in weights)
         if len(w) != len(self.pools) or not any(w):
             raise ValueError(f"weights must be {len(self.pools)} non-negative numbers, not all zero; got {w}")
-        top = max(w)  # scaled first, so that no sum overflows
+        top = max(w)
+        scaled = [v / top for v in w]  # scaled first, so that no sum overflows
         self._weights = w
-        self._cumulative = np.cumsum([v / top for v in w]) / sum(v / top for v in w)
+        self._cumulative = np.cumsum(scaled) / sum(scaled)
 
     def __call__(self, rng: np.random.Generator) -> Scenario:
         k = min(int(np.searchsorted(self._cumulative, rng.random(), side="right")), len(self.pools) - 1)

@@ -247,7 +247,7 @@ class FormationCore:
         for x in snapshots:
             check_snapshot(x, self.sim.n_robots)
         rec = self.sim.restore([x.sim for x in snapshots], env_ids)
-        ids = list(range(self.sim.n_envs)) if env_ids is None else self.sim._check_ids(env_ids)
+        ids = self.sim._check_ids(env_ids)
         self.c1.restore(self.sim, ids, [x.c1 for x in snapshots])
         self.clock.reset(rec, ids)
         self.clock.reached_at[ids] = [x.reached_at for x in snapshots]
@@ -498,15 +498,10 @@ def fit_of(sc) -> tuple[float, float, float]:
     return (sc.v_max, sc.w_max, sc.dt)
 
 
-def check_fits(sc, fit: tuple) -> None:
-    """A ValueError unless scenario ``sc`` has the ``fit_of`` an env's scenario, ``fit``."""
-    if fit_of(sc) != tuple(fit):
-        raise ValueError(f"its scenario's (v_max, w_max, dt) must be the env's {tuple(fit)}, got {fit_of(sc)}")
-
-
-def check_snapshot(x, n_robots: int) -> None:
+def check_snapshot(x, n_robots: int, fit: tuple | None = None) -> None:
     """A ValueError naming the first part of ``x`` that is not a :class:`Snapshot` of ``n_robots``
-    robots as :meth:`FormationCore.snapshot` makes one (the simulator's part: ``sim.check_state``)."""
+    robots as :meth:`FormationCore.snapshot` makes one (the simulator's part: ``sim.check_state``);
+    with ``fit``, also unless its scenario has that :func:`fit_of` (an env's spaces and clock)."""
     if not isinstance(x, Snapshot):
         raise ValueError(f"a snapshot must be a Snapshot (FormationCore.snapshot), got {type(x).__name__}")
     check_state(x.sim, n_robots)
@@ -522,6 +517,10 @@ def check_snapshot(x, n_robots: int) -> None:
     r = x.reached_at
     if isinstance(r, bool) or not isinstance(r, (int, float, np.floating)) or not r >= 0.0:  # inf: not yet
         raise ValueError(f"snapshot.reached_at must be a number >= 0 (inf: not yet), got {r!r}")
+    if fit is not None and fit_of(x.sim.scenario) != tuple(fit):
+        raise ValueError(
+            f"its scenario's (v_max, w_max, dt) must be the env's {tuple(fit)}, got {fit_of(x.sim.scenario)}"
+        )
 
 
 @dataclass(frozen=True, eq=False)

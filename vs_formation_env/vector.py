@@ -32,7 +32,7 @@ from .config import check_choice, check_int, check_number
 from .metrics import EpisodeMetrics
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, Snapshot, check_fits, check_snapshot, fit_of, split_overrides
+from .task import EnvOptions, FormationCore, check_snapshot, fit_of, split_overrides
 
 
 class FormationVecEnv(DrawsFrames, VecEnv):
@@ -91,10 +91,7 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         if fraction > 0.0 and not snapshots:
             raise ValueError("snapshots must not be empty when fraction > 0")
         for x in snapshots:  # every one is checked before anything changes
-            if not isinstance(x, Snapshot):
-                raise ValueError(f"snapshots must be Snapshots (FormationCore.snapshot) of {self.n_robots} robots")
-            check_snapshot(x, self.n_robots)
-            check_fits(x.sim.scenario, self._fit)
+            check_snapshot(x, self.n_robots, self._fit)
         self._starts, self._start_fraction = list(snapshots), fraction
         self._start_rng = np.random.default_rng(seed)
 
