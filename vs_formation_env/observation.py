@@ -191,25 +191,21 @@ class ObsLayout:
 
 
 @jit
-def _nearest(points, count, x, y, exclude, k):
-    """Indices of the ``k`` rows of ``points[:count]`` nearest to ``(x, y)`` (columns 0, 1), nearest
-    first, skipping row ``exclude``; -1 where fewer exist."""
-    out = np.full(k, -1, dtype=np.int64)
-    used = np.zeros(max(count, 1), dtype=np.bool_)
-    if 0 <= exclude < count:
-        used[exclude] = True
-    for q in range(k):
-        best, best_d = -1, np.inf
-        for m in range(count):
-            if not used[m]:
-                d2 = (points[m, 0] - x) ** 2 + (points[m, 1] - y) ** 2
-                if d2 < best_d:
-                    best, best_d = m, d2
-        if best < 0:
-            break
-        used[best] = True
-        out[q] = best
-    return out
+def _next_nearest(points, count, x, y, exclude, after_d2, after):
+    """The row of ``points[:count]`` (columns 0, 1) nearest to ``(x, y)`` that comes after row
+    ``after`` at squared distance ``after_d2``, in the order of (squared distance, row), skipping
+    row ``exclude``: ``(row, its squared distance)``, ``(-1, inf)`` when none is left.
+
+    Called from ``(-1, -1.0)`` on, each call gives the next nearest row: the rows nearest first,
+    ties to the lower row. It walks the rows once per call and allocates nothing (the observation
+    kernel asks for a few neighbours of every robot at every step)."""
+    best, best_d2 = -1, np.inf
+    for m in range(count):
+        if m != exclude:
+            d2 = (points[m, 0] - x) ** 2 + (points[m, 1] - y) ** 2
+            if (d2 > after_d2 or (d2 == after_d2 and m > after)) and d2 < best_d2:
+                best, best_d2 = m, d2
+    return best, best_d2
 
 
 # indices into ObsLayout.offsets()
@@ -275,8 +271,9 @@ def _obs_kernel(
             _own_terms(o, off, rec, team, params, ref, last_action, b, i, c, s, x, y, th)
             # K nearest obstacles, then K nearest other robots, by centre distance; what is out of
             # the sensing range is an empty slot, what is in it is seen with the env's noise
-            at, q = off[_OBST], 0
-            for m in _nearest(obst[b], m_count, x, y, -1, k_obs):
+            at, m, d2 = off[_OBST], -1, -1.0
+            for q in range(k_obs):
+                m, d2 = _next_nearest(obst[b], m_count, x, y, -1, d2, m)
                 seen, sx, sy = False, 0.0, 0.0
                 if m >= 0:
                     ox, oy = obst[b, m, O_X] - x, obst[b, m, O_Y] - y
@@ -303,10 +300,10 @@ def _obs_kernel(
                     o[off[_OVEL] + 2 * q] = _clip(vx, VEL_FACTOR * params[b, P_VMAX])
                     o[off[_OVEL] + 2 * q + 1] = _clip(vy, VEL_FACTOR * params[b, P_VMAX])
                 at += NEIGHBOUR_SIZE
-                q += 1
             rr, rR = params[b, P_ROBOT_R] + infl, params[b, P_ROBOT_BIG_R] + infl
-            at, q = off[_ROB], 0
-            for j in _nearest(pose[b], n, x, y, i, k_rob):
+            at, j, d2 = off[_ROB], -1, -1.0
+            for q in range(k_rob):
+                j, d2 = _next_nearest(pose[b], n, x, y, i, d2, j)
                 seen, sx, sy = False, 0.0, 0.0
                 if j >= 0:
                     ox, oy = pose[b, j, X] - x, pose[b, j, Y] - y
@@ -330,7 +327,6 @@ def _obs_kernel(
                 if off[_RFAIL] >= 0:
                     o[off[_RFAIL] + q] = rec[b, j, R_FAILED] if seen else 0.0
                 at += NEIGHBOUR_SIZE
-                q += 1
             if off[_C1] >= 0:
                 o[off[_C1]] = _clip(c1_action[b, i, 0], params[b, P_VMAX])
                 o[off[_C1] + 1] = _clip(c1_action[b, i, 1], params[b, P_WMAX])
