@@ -7,7 +7,14 @@ Python source, so a kernel has a single implementation whatever the batch size.
 Options, and why:
 
 * ``cache=True``: compiled code is kept under ``__pycache__`` so only the first
-  import on a machine pays the compile time.
+  import on a machine pays the compile time. numba checks only the file of the
+  kernel it loads, not the files of the kernels it calls (the one-call step in
+  ``task.py`` calls kernels of four modules), so an edit to ``observation.py``
+  would leave that step running the old code. :func:`drop_stale_cache` therefore
+  clears the package's cached kernels whenever the source of any module with a
+  kernel has changed since they were compiled (for a source checkout, where the
+  cache lies in the package's ``__pycache__``; an installed release is replaced
+  whole, and numba sees its new files).
 * ``error_model="numpy"``: a float division by zero yields inf/nan instead of
   raising; every such place is guarded explicitly in the maths.
 * no ``fastmath``: results must be bit-identical between a batch of B and B
@@ -33,6 +40,7 @@ choice changes speed only.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import types
 
@@ -40,6 +48,46 @@ import numba
 
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
+
+#: The file, in the package's ``__pycache__``, that holds the digest of the kernels' sources.
+SOURCE_DIGEST_FILE = "kernel_sources.sha256"
+
+
+def drop_stale_cache(package_dir: str) -> bool:
+    """Remove numba's cached kernels (``*.nbi``, ``*.nbc``) from ``package_dir/__pycache__`` when
+    the modules of ``package_dir`` that define kernels (those that use ``@jit``) or their options
+    (this module) are not the ones they were compiled from; returns whether it removed them. A
+    directory it cannot write (a read-only install) is left alone."""
+    digest = hashlib.sha256()
+    for name in sorted(os.listdir(package_dir)):
+        if name.endswith(".py"):
+            with open(os.path.join(package_dir, name), "rb") as f:
+                text = f.read()
+            if b"@jit" in text or name == os.path.basename(__file__):
+                digest.update(name.encode() + b"\0" + text + b"\0")
+    cache, want = os.path.join(package_dir, "__pycache__"), digest.hexdigest()
+    stamp = os.path.join(cache, SOURCE_DIGEST_FILE)
+    try:
+        with open(stamp) as f:
+            if f.read() == want:
+                return False
+    except OSError:
+        pass
+    try:
+        os.makedirs(cache, exist_ok=True)
+        for name in os.listdir(cache):
+            if name.endswith((".nbi", ".nbc")):
+                os.remove(os.path.join(cache, name))
+        part = f"{stamp}.{os.getpid()}"
+        with open(part, "w") as f:
+            f.write(want)
+        os.replace(part, stamp)  # whole or not at all, for processes importing at once
+    except OSError:
+        return False
+    return True
+
+
+drop_stale_cache(os.path.dirname(os.path.abspath(__file__)))
 
 _OPTIONS = dict(cache=True, nogil=True, error_model="numpy")
 
