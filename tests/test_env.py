@@ -211,6 +211,34 @@ def test_observation_layout_is_one_definition():
     np.testing.assert_allclose(obs["robot_0"][sl["formation_error"]], [0, 0, 0, 1], atol=1e-6)
 
 
+def test_neighbours_come_nearest_first_ties_to_the_lower_row():
+    """The observation's K nearest obstacles and robots: by squared centre distance, then by row;
+    the robot itself skipped; -1 once the rows run out; rows at an infinite or NaN distance never."""
+    from vs_formation_env.observation import _next_nearest
+
+    def order(points, count, exclude, k):
+        out, m, d2 = [], -1, -1.0
+        for _ in range(k):
+            m, d2 = _next_nearest(points, count, 0.0, 0.0, exclude, d2, m)
+            out.append(m)
+        return out
+
+    # squared distances 4, 1, 4, 1, 9, 0.25 (row 5 lies beyond count)
+    pts = np.array([[2.0, 0], [0, 1.0], [0, -2.0], [-1.0, 0], [3.0, 0], [0.5, 0]])
+    assert order(pts, 5, -1, 5) == [1, 3, 0, 2, 4]
+    assert order(pts, 5, 3, 6) == [1, 0, 2, 4, -1, -1]
+    assert order(pts, 6, 1, 2) == [5, 3]
+    assert order(pts, 0, -1, 3) == [-1, -1, -1]
+    far = np.array([[np.inf, 0.0], [np.nan, 0.0], [1.0, 1.0]])
+    assert order(far, 3, -1, 3) == [2, -1, -1]
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # against a stable sort by squared distance, rounded to force ties
+        p = np.round(rng.normal(size=(7, 2)), 1)
+        d2 = p[:, 0] ** 2 + p[:, 1] ** 2
+        keep = [m for m in np.argsort(d2, kind="stable") if m != 2]
+        assert order(p, 7, 2, 6) == keep
+
+
 def test_infos_are_flat_numbers_and_fixed_shape_arrays():
     """Every stack (TorchRL, RLlib, Gymnasium's vector infos) can stack them: no None, no dict."""
     from vs_formation_env.task import ROBOT_INFO_KEYS, TEAM_INFO_KEYS

@@ -17,14 +17,19 @@ from .record import (
     R_E,
     R_GAMMA_OBS,
     R_GAMMA_ROB,
-    R_THD,
-    R_XD,
-    R_XI_TH,
-    R_XI_X,
 )
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, Snapshot, check_snapshot, fit_of, split_overrides, team_info
+from .task import (
+    EnvOptions,
+    FormationCore,
+    Snapshot,
+    check_snapshot,
+    fit_of,
+    robot_info_vectors,
+    split_overrides,
+    team_info,
+)
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
 STATE_POS_RANGE = 1000.0
@@ -186,8 +191,8 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
         agents = self.agents
-        rec, rewards, term, trunc, obs = self._advance(self._check_actions(actions))
-        obs, infos = {a: obs[i] for i, a in enumerate(self.possible_agents)}, self._infos(rec)
+        rec, rewards, term, trunc, obs = self._advance(self._check_actions(actions), checked=True)
+        obs, infos = dict(zip(self.possible_agents, obs, strict=True)), self._infos(rec)
         r = dict(zip(agents, rewards.tolist(), strict=True))
         te = dict.fromkeys(agents, term)
         tr = dict.fromkeys(agents, trunc)
@@ -198,13 +203,13 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         the dicts: ``(record, rewards (N,), terminated, truncated)``."""
         return self._advance(actions)[:4]
 
-    def _advance(self, actions: np.ndarray) -> tuple:
+    def _advance(self, actions: np.ndarray, checked: bool = False) -> tuple:
         """:meth:`step_array` with the observations: ``(record, rewards (N,), terminated, truncated,
         observations (N, size))``, in one compiled call (``FormationCore.act_observe``). The faces
-        step here."""
+        step here; ``checked``: they have made ``actions`` a finite float64 ``(N, 2)`` array."""
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset() first")
-        rec, rewards, term, trunc, obs = self.core.act_observe(actions[None])
+        rec, rewards, term, trunc, obs = self.core.act_observe(actions[None], checked=checked)
         term, trunc = bool(term[0]), bool(trunc[0])
         if term or trunc:
             self.agents = []
@@ -237,34 +242,29 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         return out
 
     def _obs_dict(self):
-        obs = self.core.observations()[0]
-        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+        return dict(zip(self.possible_agents, self.core.observations()[0], strict=True))
 
     def _infos(self, rec):
         """Info dicts (see :data:`~vs_formation_env.task.ROBOT_INFO_KEYS`): numbers and fixed-shape
         float arrays only, so that any stack can stack them into tensors; fresh copies, never views
         of the simulator's arrays."""
         team = team_info(rec, 0)
-        robot = rec.robot[0]
-        pose = rec.pose[0].copy()
-        ref = self.core.c1.reference[0, :, :3].copy()
-        desired, xi = robot[:, R_XD : R_THD + 1].copy(), robot[:, R_XI_X : R_XI_TH + 1].copy()
-        rows = robot.tolist()  # one conversion of every scalar (cheaper than picking the columns first)
-        hit = rec.collided[0].tolist()
+        vectors = iter(robot_info_vectors(rec, self.core.c1.reference, 0))
+        rows = rec.robot[0].tolist()  # one conversion of every scalar (cheaper than picking the columns first)
         return {
             a: {
-                "pose": pose[i],
-                "desired_pose": desired[i],
-                "reference_pose": ref[i],
+                "pose": next(vectors),
+                "desired_pose": next(vectors),
+                "reference_pose": next(vectors),
                 "gamma": row[R_GAMMA_OBS] + row[R_GAMMA_ROB],
-                "formation_error": xi[i],
+                "formation_error": next(vectors),
                 "tracking_term": row[R_E],
                 "obstacle_clearance": row[R_CLEAR_OBS],
                 "robot_clearance": row[R_CLEAR_ROB],
-                "collided": hit[i],
+                "collided": hit,
                 **team,
             }
-            for i, (a, row) in enumerate(zip(self.possible_agents, rows, strict=True))
+            for a, row, hit in zip(self.possible_agents, rows, rec.collided[0].tolist(), strict=True)
         }
 
     def snapshot(self):

@@ -82,7 +82,9 @@ class FormationGymEnv(gymnasium.Env):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
         if not all_finite(a):
             raise ValueError("action must be finite (found NaN or inf)")
-        _, rewards, term, trunc, obs = self.par._advance(self.par.core.from_normalised(a.reshape(1, n, 2))[0])
+        _, rewards, term, trunc, obs = self.par._advance(
+            self.par.core.from_normalised(a.reshape(1, n, 2))[0], checked=True
+        )
         return obs.ravel(), float(rewards.sum()), term, trunc, self._info()
 
     def render(self):

@@ -814,17 +814,25 @@ class FormationSim:
                 new[still] = old[still]
         return self.commit(out)
 
-    def step_arguments(self, actions, active=None) -> tuple[tuple, tuple]:
+    def step_arguments(self, actions, active=None, *, checked: bool = False) -> tuple[tuple, tuple]:
         """``(arguments of the step kernel, the arrays of the next record)`` for :meth:`step` under
         ``actions`` (validated as there), for a caller that runs the kernel inside a compiled call
-        of its own (``FormationCore.act_observe``) and then :meth:`commit` s the record."""
+        of its own (``FormationCore.act_observe``) and then :meth:`commit` s the record.
+
+        :param checked: the caller has made ``actions`` a finite float64 array of shape
+            ``(B, N, 2)`` itself (a face that checks its own action format first), so it is not
+            checked again."""
         if self.record is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.n_envs, self.n_robots, 2):
-            raise ValueError(f"actions must have shape (B, N, 2) = {(self.n_envs, self.n_robots, 2)}, got {a.shape}")
-        if not all_finite(a):
-            raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
+        a = actions
+        if not checked:
+            a = np.asarray(actions, dtype=np.float64)
+            if a.shape != (self.n_envs, self.n_robots, 2):
+                raise ValueError(
+                    f"actions must have shape (B, N, 2) = {(self.n_envs, self.n_robots, 2)}, got {a.shape}"
+                )
+            if not all_finite(a):
+                raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         mask = self._everyone
         if active is not None:
             mask = np.asarray(active)

@@ -35,6 +35,7 @@ from .record import (
     R_XD,
     R_XI_TH,
     R_XI_X,
+    REF_X,
     T_AT_END,
     T_F,
     T_FOBJ,
@@ -70,6 +71,26 @@ ROBOT_INFO_KEYS = (
 TEAM_INFO_KEYS = ("team_f_obj", "team_V", "team_F", "team_s", "team_sdot", "team_t", "team_at_end")
 _TEAM_COLUMNS = (T_FOBJ, T_V, T_F, T_S, T_SDOT)
 _team_columns = operator.itemgetter(*_TEAM_COLUMNS)  # a record row's values of those columns, in order
+
+
+def robot_info_vectors(rec: StepRecord, reference: np.ndarray, b: int) -> list[np.ndarray]:
+    """Env ``b``'s ``(3,)`` info vectors, robot by robot: ``pose``, ``desired_pose``,
+    ``reference_pose``, ``formation_error`` of robot 0, then of robot 1, ...; exact copies, rows
+    of one fresh ``(4 N, 3)`` array (one compiled copy and one iteration make the 4 N arrays in a
+    third of the time that indexing them out of four copies takes)."""
+    out = np.empty((4 * rec.pose.shape[1], 3))
+    _info_vectors_kernel(rec.pose, rec.robot, reference, b, out)
+    return list(out)
+
+
+@jit
+def _info_vectors_kernel(pose, robot, reference, b, out):
+    for i in range(pose.shape[1]):
+        for k in range(3):
+            out[4 * i, k] = pose[b, i, k]
+            out[4 * i + 1, k] = robot[b, i, R_XD + k]
+            out[4 * i + 2, k] = reference[b, i, REF_X + k]
+            out[4 * i + 3, k] = robot[b, i, R_XI_X + k]
 
 
 def team_info(rec: StepRecord, b: int) -> dict:
@@ -341,16 +362,20 @@ class FormationCore:
                 break
         return rec, total, terminated, truncated
 
-    def act_observe(self, action: np.ndarray, metrics=None) -> tuple:
+    def act_observe(self, action: np.ndarray, metrics=None, *, checked: bool = False) -> tuple:
         """:meth:`act` then :meth:`observations`: ``(record, rewards, terminated, truncated,
         observations)``, bit for bit the same. For one decision per step and a batch the serial
         kernels serve (the single-env faces), the step, C1, the rewards with the episode clock and the
         observations run in one compiled call (:func:`_act_observe_kernel`): each call from Python
-        costs about a microsecond, which is most of a one-env step."""
+        costs about a microsecond, which is most of a one-env step.
+
+        :param checked: the face has checked that ``action`` is a finite float64 ``(B, N, 2)``
+            array (see ``FormationSim.step_arguments``); the physical action made of it is then
+            finite too, and is not checked again."""
         sim, c1, o, lay = self.sim, self.c1, self.options, self.layout
         if o.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
             return (*self.act(action, metrics), self.observations())
-        args, out = sim.step_arguments(self.to_physical(action))
+        args, out = sim.step_arguments(self.to_physical(action), checked=checked)
         B, N = sim.n_envs, sim.n_robots
         rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
         obs = np.empty((B, N, lay.size), dtype=np.float32)

@@ -141,7 +141,9 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         core = self.core
-        rec, rewards, terminated, truncated, obs = core.act_observe(core.from_normalised(a), metrics=self.metrics)
+        rec, rewards, terminated, truncated, obs = core.act_observe(
+            core.from_normalised(a), metrics=self.metrics, checked=True
+        )
         done_envs = np.flatnonzero(terminated | truncated)
         obs = self._to_slots(obs)
         per = 1 if self.centralised else self.n_robots
