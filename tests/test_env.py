@@ -620,6 +620,45 @@ def test_bad_snapshots_are_refused_and_change_nothing():
         ended.snapshot()
 
 
+def test_the_one_call_step_follows_a_reset_that_replaces_the_tables():
+    """The one-call step keeps its arguments from step to step; a reset to a scenario with more path
+    segments, obstacles and delay than the tables hold replaces them, and the step must follow."""
+    from vs_formation_env.task import EnvOptions, FormationCore
+
+    small = vfe.get_scenario("paper_set1")
+    extra = (vfe.Obstacle(2.0, 1.0, 0.2, 0.3), vfe.Obstacle(-0.5, -1.0, 0.15, 0.3), vfe.Obstacle(3.0, 3.0, 0.2, 0.3))
+    big = small.replace(
+        name="big",
+        path={"kind": "spline", "waypoints": [[-2, -2], [-1, -1.5], [0, -1], [1, 0], [2, 1], [3, 1.5], [4, 3]]},
+        obstacles=small.obstacles + extra,
+        actuation_delay=2,
+    )
+    assert big.path.n_segments > small.path.n_segments
+
+    def source(draws):
+        def draw(rng):
+            draws.append(None)
+            return small if len(draws) <= 2 else big  # sized for small, reset once on it, then big
+
+        return draw
+
+    opts = EnvOptions(include_c1_action=True)
+    fused, plain = FormationCore(source([]), 1, opts), FormationCore(source([]), 1, opts)
+    rng = np.random.default_rng(2)
+    for episode in range(2):
+        fused.reset(seed=episode), plain.reset(seed=episode)
+        assert fused.sim.scenarios[0].name == ("paper_set1" if episode == 0 else "big")
+        for _ in range(60):
+            a = rng.uniform(-0.5, 0.5, (1, 3, 2))
+            rec, rew, te, tr, obs = fused.act_observe(a)
+            rec2, rew2, te2, tr2 = plain.act(a)
+            np.testing.assert_array_equal(obs, plain.observations())
+            for x, y in zip(rec.arrays(), rec2.arrays(), strict=True):
+                np.testing.assert_array_equal(x, y)
+            assert (rew == rew2).all() and te == te2 and tr == tr2
+    assert fused.sim.obstacle_table[0].shape[1] == 5 and rec.robot[0, :, 0].size == 3
+
+
 @pytest.mark.parametrize("scenario", ["paper_set2", "random_dynamic_train_3"])
 def test_the_one_call_step_equals_act_then_observations_bit_for_bit(scenario):
     """FormationCore.act_observe runs the kernels in one compiled call for the single-env faces;

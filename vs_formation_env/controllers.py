@@ -381,6 +381,8 @@ class C1Policy(_BatchedPolicy):
         self._ra = np.zeros(shape + (3,))
         self._active = np.zeros(shape, dtype=np.bool_)
         self.reference = np.zeros(shape + (5,))
+        # kernel_arguments: one tuple until the next allocation (with the base class's new arrays)
+        self._arguments = self._stamp, self._ids, self._garr, self._ra, self._active, self._action, self.reference
 
     def _forget(self, ids) -> None:
         self._active[ids] = False
@@ -389,9 +391,9 @@ class C1Policy(_BatchedPolicy):
         """What :func:`_restamp` and :func:`_c1_kernel` take beside the simulator's arrays, for a
         caller that runs C1 inside a compiled call of its own (``FormationCore.act_observe``):
         ``(stamp, scratch ids, gains, R_a, active, action, reference)``. :meth:`latest` then gives
-        the actions."""
+        the actions. The same tuple until a reset for another shape of batch replaces the arrays."""
         self._check_reset_for(sim)
-        return self._stamp, self._ids, self._garr, self._ra, self._active, self._action, self.reference
+        return self._arguments
 
     def latest(self) -> np.ndarray:
         """The actions computed last (a copy), without looking at the simulator's state."""

@@ -11,13 +11,6 @@ from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from .config import Scenario, all_finite, check_choice
-from .record import (
-    R_CLEAR_OBS,
-    R_CLEAR_ROB,
-    R_E,
-    R_GAMMA_OBS,
-    R_GAMMA_ROB,
-)
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
 from .task import (
@@ -26,9 +19,8 @@ from .task import (
     Snapshot,
     check_snapshot,
     fit_of,
-    robot_info_vectors,
+    info_values,
     split_overrides,
-    team_info,
 )
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
@@ -248,23 +240,22 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         """Info dicts (see :data:`~vs_formation_env.task.ROBOT_INFO_KEYS`): numbers and fixed-shape
         float arrays only, so that any stack can stack them into tensors; fresh copies, never views
         of the simulator's arrays."""
-        team = team_info(rec, 0)
-        vectors = iter(robot_info_vectors(rec, self.core.c1.reference, 0))
-        rows = rec.robot[0].tolist()  # one conversion of every scalar (cheaper than picking the columns first)
+        vectors, numbers, team = info_values(rec, self.core.c1.reference, 0)
+        vectors, numbers = iter(vectors), iter(numbers)
         return {
             a: {
                 "pose": next(vectors),
                 "desired_pose": next(vectors),
                 "reference_pose": next(vectors),
-                "gamma": row[R_GAMMA_OBS] + row[R_GAMMA_ROB],
+                "gamma": next(numbers),
                 "formation_error": next(vectors),
-                "tracking_term": row[R_E],
-                "obstacle_clearance": row[R_CLEAR_OBS],
-                "robot_clearance": row[R_CLEAR_ROB],
+                "tracking_term": next(numbers),
+                "obstacle_clearance": next(numbers),
+                "robot_clearance": next(numbers),
                 "collided": hit,
                 **team,
             }
-            for a, row, hit in zip(self.possible_agents, rows, rec.collided[0].tolist(), strict=True)
+            for a, hit in zip(self.possible_agents, rec.collided[0].tolist(), strict=True)
         }
 
     def snapshot(self):

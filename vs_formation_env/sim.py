@@ -357,8 +357,6 @@ def _actuate(b, t, step, p, fail_t, key, queue, applied):
 
 @jit_parallel
 def _step_kernel(
-    active,
-    action,
     pose,
     s_arr,
     t_arr,
@@ -373,8 +371,10 @@ def _step_kernel(
     key,
     params,
     queue,
-    old_team,
     applied,
+    active,
+    action,
+    old_team,
     rec,
     team,
     collided,
@@ -623,6 +623,7 @@ class FormationSim:
         self._spare: StepRecord | None = None
         # the step mask when no env is held; writable, so the kernel has one signature for every mask
         self._everyone = np.ones(B, dtype=np.bool_)
+        self._remember_state_arguments()
         probe = StepRecord(*self._fresh_buffers())  # held by one local name, as in _buffers
         self._unheld = _holders(probe)  # reference counts of a record nobody else holds
 
@@ -651,6 +652,7 @@ class FormationSim:
         if sc.actuation_delay + 1 > self._queue.shape[1]:
             grow = np.zeros((self.n_envs, sc.actuation_delay + 1 - self._queue.shape[1], self.n_robots, 2))
             self._queue = np.concatenate([self._queue, grow], 1)
+        self._remember_state_arguments()  # the arrays above may be new
         self._tab[b, :nseg] = sc.path.table
         self._nseg[b] = nseg
         self._obst[b] = 0.0
@@ -804,20 +806,20 @@ class FormationSim:
             stepped (their state, clock and record stay as they are, bit for bit; their
             actions are ignored). Default: every env.
         """
-        args, out = self.step_arguments(actions, active)
+        mask, a, old_team, out = self.step_inputs(actions, active)
         previous = self.record
-        pick(_step_kernel, self.n_envs)(*args)
-        mask = args[0]
+        pick(_step_kernel, self.n_envs)(*self._state_arguments, mask, a, old_team, *out)
         if mask is not self._everyone and not mask.all():
             still = ~mask
             for new, old in zip(out, previous.arrays(), strict=True):
                 new[still] = old[still]
         return self.commit(out)
 
-    def step_arguments(self, actions, active=None, *, checked: bool = False) -> tuple[tuple, tuple]:
-        """``(arguments of the step kernel, the arrays of the next record)`` for :meth:`step` under
-        ``actions`` (validated as there), for a caller that runs the kernel inside a compiled call
-        of its own (``FormationCore.act_observe``) and then :meth:`commit` s the record.
+    def step_inputs(self, actions, active=None, *, checked: bool = False) -> tuple:
+        """What the step kernel takes after :meth:`state_arguments`: ``(mask, actions, the record's
+        team rows, the arrays of the next record)``, for :meth:`step` under ``actions`` and
+        ``active`` (validated as there), and for a caller that runs the kernel inside a compiled
+        call of its own (``FormationCore.act_observe``) and then :meth:`commit` s the record.
 
         :param checked: the caller has made ``actions`` a finite float64 array of shape
             ``(B, N, 2)`` itself (a face that checks its own action format first), so it is not
@@ -840,24 +842,21 @@ class FormationSim:
                 raise ValueError(
                     f"active must be a bool array of shape ({self.n_envs},), got {mask.dtype} {mask.shape}"
                 )
-        out = self._buffers()
-        args = (
-            mask,
-            np.ascontiguousarray(a),
-            self.pose,
-            self.s,
-            self.t,
-            self.steps,
-            *self._tables(),
-            self._queue,
-            self.record.team,
-            self.last_action,
-            *out,
-        )
-        return args, out
+        return mask, np.ascontiguousarray(a), self.record.team, self._buffers()
+
+    def state_arguments(self) -> tuple:
+        """The arrays the step kernel reads and updates in place, in its argument order: pose,
+        ``s``, ``t``, steps, the tables (see :meth:`_tables`), the delay queue and the applied
+        actions. The same tuple from one reset to the next (a reset may replace the tables, for a
+        scenario with more path segments, obstacles or delay than they hold), so a caller may keep
+        what it builds on it for as long as it gets the same tuple back."""
+        return self._state_arguments
+
+    def _remember_state_arguments(self) -> None:
+        self._state_arguments = (self.pose, self.s, self.t, self.steps, *self._tables(), self._queue, self.last_action)
 
     def commit(self, out: tuple) -> StepRecord:
-        """Make the arrays ``out`` (from :meth:`step_arguments`, filled by the step kernel) the record."""
+        """Make the arrays ``out`` (from :meth:`step_inputs`, filled by the step kernel) the record."""
         self.record = StepRecord(*out)
         return self.record
 

@@ -71,32 +71,54 @@ ROBOT_INFO_KEYS = (
 TEAM_INFO_KEYS = ("team_f_obj", "team_V", "team_F", "team_s", "team_sdot", "team_t", "team_at_end")
 _TEAM_COLUMNS = (T_FOBJ, T_V, T_F, T_S, T_SDOT)
 _team_columns = operator.itemgetter(*_TEAM_COLUMNS)  # a record row's values of those columns, in order
+_TEAM_COLUMN_INDEX = np.array(_TEAM_COLUMNS, dtype=np.int64)  # the same, for a kernel
 
 
-def robot_info_vectors(rec: StepRecord, reference: np.ndarray, b: int) -> list[np.ndarray]:
-    """Env ``b``'s ``(3,)`` info vectors, robot by robot: ``pose``, ``desired_pose``,
-    ``reference_pose``, ``formation_error`` of robot 0, then of robot 1, ...; exact copies, rows
-    of one fresh ``(4 N, 3)`` array (one compiled copy and one iteration make the 4 N arrays in a
-    third of the time that indexing them out of four copies takes)."""
-    out = np.empty((4 * rec.pose.shape[1], 3))
-    _info_vectors_kernel(rec.pose, rec.robot, reference, b, out)
-    return list(out)
+def info_values(rec: StepRecord, reference: np.ndarray, b: int) -> tuple[list, list, dict]:
+    """Env ``b``'s info entries for a one-env face, from one compiled copy (the robot entries of
+    a step then take a third of the time that picking them out of the record takes):
+
+    * the ``(3,)`` vectors, robot by robot: ``pose``, ``desired_pose``, ``reference_pose``,
+      ``formation_error`` of robot 0, then of robot 1, ... (rows of one fresh array);
+    * the numbers, robot by robot: ``gamma``, ``tracking_term``, ``obstacle_clearance``,
+      ``robot_clearance``;
+    * the team entries (:func:`team_info`).
+    """
+    n = rec.pose.shape[1]
+    vectors, numbers = np.empty((4 * n, 3)), np.empty(4 * n + len(_TEAM_COLUMNS) + 1)
+    _info_kernel(rec.pose, rec.robot, reference, rec.team, rec.t, _TEAM_COLUMN_INDEX, b, vectors, numbers)
+    numbers = numbers.tolist()
+    return list(vectors), numbers[: 4 * n], _team_entries(numbers[4 * n :], rec.team.item(b, T_AT_END) != 0.0)
 
 
 @jit
-def _info_vectors_kernel(pose, robot, reference, b, out):
-    for i in range(pose.shape[1]):
+def _info_kernel(pose, robot, reference, team, t, team_columns, b, vectors, numbers):
+    n = pose.shape[1]
+    for i in range(n):
         for k in range(3):
-            out[4 * i, k] = pose[b, i, k]
-            out[4 * i + 1, k] = robot[b, i, R_XD + k]
-            out[4 * i + 2, k] = reference[b, i, REF_X + k]
-            out[4 * i + 3, k] = robot[b, i, R_XI_X + k]
+            vectors[4 * i, k] = pose[b, i, k]
+            vectors[4 * i + 1, k] = robot[b, i, R_XD + k]
+            vectors[4 * i + 2, k] = reference[b, i, REF_X + k]
+            vectors[4 * i + 3, k] = robot[b, i, R_XI_X + k]
+        numbers[4 * i] = robot[b, i, R_GAMMA_OBS] + robot[b, i, R_GAMMA_ROB]
+        numbers[4 * i + 1] = robot[b, i, R_E]
+        numbers[4 * i + 2] = robot[b, i, R_CLEAR_OBS]
+        numbers[4 * i + 3] = robot[b, i, R_CLEAR_ROB]
+    for c in range(team_columns.size):
+        numbers[4 * n + c] = team[b, team_columns[c]]
+    numbers[4 * n + team_columns.size] = t[b]
+
+
+def _team_entries(values: list, at_end: bool) -> dict:
+    """The :data:`TEAM_INFO_KEYS` dict of the record columns ``_TEAM_COLUMNS`` and the time
+    (``values``, Python numbers), and whether ``s`` reached the path's end."""
+    return dict(zip(TEAM_INFO_KEYS, (*values, at_end), strict=True))
 
 
 def team_info(rec: StepRecord, b: int) -> dict:
     """The :data:`TEAM_INFO_KEYS` of env ``b`` of a step record, as Python numbers."""
     row = rec.team[b].tolist()
-    return dict(zip(TEAM_INFO_KEYS, (*_team_columns(row), rec.t.item(b), row[T_AT_END] != 0.0), strict=True))
+    return _team_entries([*_team_columns(row), rec.t.item(b)], row[T_AT_END] != 0.0)
 
 
 #: The range of each numeric :class:`EnvOptions` weight, ``name: (low, high, low excluded)``:
@@ -244,6 +266,7 @@ class FormationCore:
         self.c1 = C1Policy(options.c1_gains)
         self.layout = options.layout
         self.clock = EpisodeClock(self.sim, options.terminate_on_collision, options.max_steps)
+        self._plan = None  # see _kernel_plan
 
     def reset(self, seed=None, env_ids=None, poses=None) -> StepRecord:
         """Reset the simulator's envs (see :meth:`FormationSim.reset`), then C1 and the clock on them."""
@@ -370,34 +393,35 @@ class FormationCore:
         costs about a microsecond, which is most of a one-env step.
 
         :param checked: the face has checked that ``action`` is a finite float64 ``(B, N, 2)``
-            array (see ``FormationSim.step_arguments``); the physical action made of it is then
+            array (see ``FormationSim.step_inputs``); the physical action made of it is then
             finite too, and is not checked again."""
-        sim, c1, o, lay = self.sim, self.c1, self.options, self.layout
-        if o.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
+        sim = self.sim
+        if self.options.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
             return (*self.act(action, metrics), self.observations())
-        args, out = sim.step_arguments(self.to_physical(action), checked=checked)
+        mask, physical, old_team, out = sim.step_inputs(self.to_physical(action), checked=checked)
         B, N = sim.n_envs, sim.n_robots
         rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
-        obs = np.empty((B, N, lay.size), dtype=np.float32)
-        _act_observe_kernel(
-            *args,
-            sim.epochs,
-            *c1.kernel_arguments(sim),
-            *self._outcome_arguments(),
-            lay.offsets,
-            lay.k_obstacles,
-            lay.k_robots,
-            lay.gamma_cap,
-            rewards,
-            terminated,
-            truncated,
-            obs,
-        )
+        obs = np.empty((B, N, self.layout.size), dtype=np.float32)
+        _act_observe_kernel(*self._kernel_plan(), mask, physical, old_team, *out, rewards, terminated, truncated, obs)
         rec = sim.commit(out)
-        self.base = c1.latest()
+        self.base = self.c1.latest()
         if metrics is not None:
             metrics.update(rec, sim.dt)
         return rec, rewards, terminated, truncated, obs
+
+    def _kernel_plan(self) -> tuple:
+        """The arguments of :func:`_act_observe_kernel` that are the same at every step: the
+        simulator's state arrays, its reset counts, C1's arrays, the reward weights with the
+        clock's arrays and the observation layout. Built again when the simulator or C1 hand out
+        new arrays (each keeps one tuple of them until it replaces one)."""
+        state, c1_args = self.sim.state_arguments(), self.c1.kernel_arguments(self.sim)
+        plan = self._plan
+        if plan is None or plan[0] is not state or plan[1] is not c1_args:
+            lay = self.layout
+            layout = (lay.offsets, lay.k_obstacles, lay.k_robots, lay.gamma_cap)
+            args = (*state, self.sim.epochs, *c1_args, *self._outcome_arguments(), *layout)
+            plan = self._plan = (state, c1_args, args)
+        return plan[2]
 
     def observations(self) -> np.ndarray:
         """``(B, N, layout.size)`` float32 observations of the current state."""
@@ -633,18 +657,20 @@ def _outcome_kernel(
 
 @jit
 def _act_observe_kernel(
-    active, action, pose, s, t, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, queue,
-    old_team, last_action, robot, team, collided, out_pose, out_action, out_t, out_steps,
+    pose, s, t, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, queue, last_action,
     epochs, stamp, ids, gains, ra, c1_active, c1_action, reference,
     tracking_weight, gamma_cap, progress_weight, penalty, reached_at, settle, step_limit, on_collision,
-    layout, k_obs, k_rob, obs_gamma_cap, rewards, terminated, truncated, obs,
+    layout, k_obs, k_rob, obs_gamma_cap,
+    active, action, old_team, robot, team, collided, out_pose, out_action, out_t, out_steps,
+    rewards, terminated, truncated, obs,
 ):  # fmt: skip
     """One control step of the serial kernels, in the order of ``FormationCore.act`` then
     ``observations``: the simulator's step, C1 on the new state, the rewards and the episode
-    clock, the observations. The arguments are those of the kernels, in their order."""
+    clock, the observations. The arguments are those of the kernels: first what stays from step
+    to step (``FormationCore._kernel_plan``), then the step's actions and new arrays."""
     _step_kernel(
-        active, action, pose, s, t, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, queue,
-        old_team, last_action, robot, team, collided, out_pose, out_action, out_t, out_steps,
+        pose, s, t, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, queue, last_action,
+        active, action, old_team, robot, team, collided, out_pose, out_action, out_t, out_steps,
     )  # fmt: skip
     count = _restamp(epochs, steps, stamp, ids)
     if count:
