@@ -198,23 +198,29 @@ def scaling_scenario(n_robots: int, n_obstacles: int):
     )
 
 
-def scaling(batch: int, steps: int, robots, obstacles) -> list[dict]:
-    rows = []
+def scaling(batch: int, steps: int, robots, obstacles, rounds: int = 7) -> list[dict]:
+    """Cost per env-step of every (N, M) cell, in ``rounds`` round-robin passes over all cells (a
+    block of ``steps`` each): the machine's drift then touches every cell alike, and each cell's
+    median over the passes is what it costs."""
+    cells = []
     for n in robots:
         for m in obstacles:
             sim = vfe.FormationSim(scaling_scenario(n, m), n_envs=batch)
             policy = vfe.C1Policy()
             sim.reset(seed=0)
             policy.reset(sim)
-            sim.step(policy.act(sim))
-            best = np.inf
-            for _ in range(3):
-                t0 = time.perf_counter()
-                for _ in range(steps):
-                    sim.step(policy.act(sim))
-                best = min(best, (time.perf_counter() - t0) / (batch * steps))
-            rows.append({"robots": n, "obstacles": m, "us_per_env_step": best * 1e6})
-            print(f"  N={n:2d} M={m:2d}: {best * 1e6:7.2f} us per env-step", flush=True)
+            sim.step(policy.act(sim))  # compile
+            cells.append((n, m, sim, policy, []))
+    for _ in range(rounds):
+        for _, _, sim, policy, costs in cells:
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                sim.step(policy.act(sim))
+            costs.append((time.perf_counter() - t0) / (batch * steps))
+    rows = []
+    for n, m, _, _, costs in cells:
+        rows.append({"robots": n, "obstacles": m, "us_per_env_step": float(np.median(costs)) * 1e6})
+        print(f"  N={n:2d} M={m:2d}: {rows[-1]['us_per_env_step']:7.2f} us per env-step", flush=True)
     return rows
 
 
@@ -426,7 +432,10 @@ def main(argv=None) -> int:
     if args.scaling:
         print("scaling (simulator + C1):", flush=True)
         batch = 256 if q else 1024
-        grid = [{**r, "batch": batch} for r in scaling(batch, 3 if q else 10, (2, 3, 4, 8, 16), (0, 3, 10, 30))]
+        grid = [
+            {**r, "batch": batch}
+            for r in scaling(batch, 10 if q else 30, (2, 3, 4, 8, 16), (0, 3, 10, 30), 3 if q else 7)
+        ]
         results["scaling"] = grid
         if _have("matplotlib"):
             scaling_plot(grid, HERE.parent / "docs" / "scaling.png")

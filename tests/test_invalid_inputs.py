@@ -102,6 +102,14 @@ def test_row(number, surface, text, message, tmp_path, capsys, monkeypatch):
         with pytest.raises(ValueError) as exc:
             sim.step(np.array(value, dtype=float))
         assert sim.record is rec and sim.steps[0] == 0
+    elif surface == "sim.reset":
+        sim = vfe.FormationSim(vfe.get_scenario("paper_set1"), n_envs=2)
+        sim.reset(seed=0)
+        sim.step(np.zeros((2, 3, 2)))
+        rec, pose = sim.record, sim.pose.copy()
+        with pytest.raises(ValueError) as exc:
+            sim.reset(**value)
+        assert sim.record is rec and (sim.steps == 1).all() and (sim.pose == pose).all()
     else:
         pytest.fail(f"row {number}: unknown surface {surface!r}")
     assert message in str(exc.value), f"row {number}: {exc.value}"

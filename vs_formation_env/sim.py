@@ -915,12 +915,16 @@ class FormationSim:
         )
 
     def _check_ids(self, env_ids) -> list[int]:
+        """``env_ids`` (None: every env) as a list of distinct env indices. Integers only: a float
+        or a bool is refused, not rounded to an env."""
         if env_ids is None:
             return list(range(self.n_envs))
-        ids = [int(b) for b in np.atleast_1d(np.asarray(env_ids, dtype=np.int64))]
-        bad = [b for b in ids if not 0 <= b < self.n_envs]
-        if bad or len(set(ids)) != len(ids):
-            raise ValueError(f"env_ids must be distinct integers in [0, {self.n_envs}), got {list(env_ids)}")
+        given = np.atleast_1d(np.asarray(env_ids))
+        ok = given.ndim == 1 and (given.size == 0 or given.dtype.kind in "iu")
+        ids = [int(b) for b in given] if ok else []
+        if not ok or any(not 0 <= b < self.n_envs for b in ids) or len(set(ids)) != len(ids):
+            shown = given.tolist() if given.dtype != object else list(given.ravel())
+            raise ValueError(f"env_ids must be distinct integers in [0, {self.n_envs}), got {shown!r}")
         return ids
 
     # -- read-only views ------------------------------------------------------------------

@@ -75,8 +75,8 @@ _TEAM_COLUMN_INDEX = np.array(_TEAM_COLUMNS, dtype=np.int64)  # the same, for a 
 
 
 def info_values(rec: StepRecord, reference: np.ndarray, b: int) -> tuple[list, list, dict]:
-    """Env ``b``'s info entries for a one-env face, from one compiled copy (the robot entries of
-    a step then take a third of the time that picking them out of the record takes):
+    """Env ``b``'s info entries for a one-env face, from one compiled copy of the record's columns
+    (cheaper than picking the entries out of the record one by one):
 
     * the ``(3,)`` vectors, robot by robot: ``pose``, ``desired_pose``, ``reference_pose``,
       ``formation_error`` of robot 0, then of robot 1, ... (rows of one fresh array);
