@@ -205,6 +205,9 @@ def test_resume_refuses_changed_flags_and_a_run_is_not_overwritten(tmp_path, cap
         (["--curriculum", "hard"], "--curriculum 'hard' has 4 robots and the training level 'easy' 3"),
         (["--curriculum", "eazy"], "--curriculum must be one of"),
         (["--hard-fraction", "0.5", "--scenario", "paper_set1"], "need a random_<level>_train scenario"),
+        (["--curriculum", "easy"], "--curriculum 'easy' is the training level itself"),
+        (["--hard-pool", "500"], "--hard-pool does nothing without --hard-fraction or --trapped-starts"),
+        (["--curriculum-steps", "500"], "--curriculum-steps does nothing without --curriculum"),
     ],
 )
 def test_bad_hyper_parameters_exit_2_before_anything_is_written(tmp_path, capsys, flags, message):

@@ -265,6 +265,11 @@ def check_mixture(a: Args) -> None:
         raise ValueError(f"--hard-pool must be in [1, {SPLITS['train'][1] - SPLITS['train'][0]}], got {a.hard_pool}")
     if a.curriculum_steps < 1:
         raise ValueError(f"--curriculum-steps must be >= 1, got {a.curriculum_steps}")
+    default = Args.__dataclass_fields__
+    if a.hard_pool != default["hard_pool"].default and not (a.hard_fraction or a.trapped_starts):
+        raise ValueError("--hard-pool does nothing without --hard-fraction or --trapped-starts")
+    if a.curriculum_steps != default["curriculum_steps"].default and not a.curriculum:
+        raise ValueError("--curriculum-steps does nothing without --curriculum")
     if not (a.hard_fraction or a.curriculum or a.trapped_starts):
         return
     suite = parse_random_name(a.scenario)
@@ -275,6 +280,8 @@ def check_mixture(a: Args) -> None:
         )
     if a.curriculum:
         check_choice("--curriculum", a.curriculum, tuple(LEVELS))
+        if a.curriculum == suite.level:
+            raise ValueError(f"--curriculum {a.curriculum!r} is the training level itself: name an easier level")
         if LEVELS[a.curriculum].n_robots != LEVELS[suite.level].n_robots:
             raise ValueError(
                 f"--curriculum {a.curriculum!r} has {LEVELS[a.curriculum].n_robots} robots and the training "
