@@ -10,11 +10,12 @@ Options, and why:
   import on a machine pays the compile time. numba checks only the file of the
   kernel it loads, not the files of the kernels it calls (the one-call step in
   ``task.py`` calls kernels of four modules), so an edit to ``observation.py``
-  would leave that step running the old code. :func:`drop_stale_cache` therefore
-  clears the package's cached kernels whenever the source of any module with a
-  kernel has changed since they were compiled (for a source checkout, where the
-  cache lies in the package's ``__pycache__``; an installed release is replaced
-  whole, and numba sees its new files).
+  would leave that step running the old code, and so would an edit to the column
+  indices of ``record.py``, which the kernels read as compiled-in constants.
+  :func:`drop_stale_cache` therefore clears the package's cached kernels whenever
+  the source of any of its modules has changed since they were compiled (in the
+  package's ``__pycache__`` and under ``NUMBA_CACHE_DIR``; an installed release is
+  replaced whole, and numba sees its new files).
 * ``error_model="numpy"``: a float division by zero yields inf/nan instead of
   raising; every such place is guarded explicitly in the maths.
 * no ``fastmath``: results must be bit-identical between a batch of B and B
@@ -49,42 +50,72 @@ import numba
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
 
-#: The file, in the package's ``__pycache__``, that holds the digest of the kernels' sources.
+#: The file, in each of the package's kernel caches, that holds the digest of its sources.
 SOURCE_DIGEST_FILE = "kernel_sources.sha256"
 
 
-def drop_stale_cache(package_dir: str) -> bool:
-    """Remove numba's cached kernels (``*.nbi``, ``*.nbc``) from ``package_dir/__pycache__`` when
-    the modules of ``package_dir`` that define kernels (those that use ``@jit``) or their options
-    (this module) are not the ones they were compiled from; returns whether it removed them. A
-    directory it cannot write (a read-only install) is left alone."""
+def source_digest(package_dir: str) -> str:
+    """SHA-256 of every module of ``package_dir``: kernels read the constants of modules without
+    kernels (the column indices of ``record.py``) as compiled-in values, so any module counts."""
     digest = hashlib.sha256()
     for name in sorted(os.listdir(package_dir)):
-        if name.endswith(".py"):
-            with open(os.path.join(package_dir, name), "rb") as f:
-                text = f.read()
-            if b"@jit" in text or name == os.path.basename(__file__):
-                digest.update(name.encode() + b"\0" + text + b"\0")
-    cache, want = os.path.join(package_dir, "__pycache__"), digest.hexdigest()
-    stamp = os.path.join(cache, SOURCE_DIGEST_FILE)
-    try:
-        with open(stamp) as f:
-            if f.read() == want:
-                return False
-    except OSError:
-        pass
-    try:
-        os.makedirs(cache, exist_ok=True)
-        for name in os.listdir(cache):
-            if name.endswith((".nbi", ".nbc")):
-                os.remove(os.path.join(cache, name))
-        part = f"{stamp}.{os.getpid()}"
-        with open(part, "w") as f:
-            f.write(want)
-        os.replace(part, stamp)  # whole or not at all, for processes importing at once
-    except OSError:
-        return False
-    return True
+        path = os.path.join(package_dir, name)
+        if not name.endswith(".py") or not os.path.isfile(path):  # editor lock files, dangling links
+            continue
+        try:
+            with open(path, "rb") as f:
+                digest.update(name.encode() + b"\0" + f.read() + b"\0")
+        except OSError:
+            continue
+    return digest.hexdigest()
+
+
+def cache_dirs(package_dir: str) -> list[str]:
+    """Where numba keeps the package's compiled kernels: its ``__pycache__``, and the folder under
+    ``NUMBA_CACHE_DIR`` when that is set (numba's own naming of it)."""
+    out = [os.path.join(package_dir, "__pycache__")]
+    if numba.config.CACHE_DIR:
+        try:  # numba names the folder after the source's directory
+            from numba.core.caching import _CacheLocator
+
+            sub = _CacheLocator.get_suitable_cache_subpath(os.path.join(package_dir, "_jit.py"))
+        except (ImportError, AttributeError):  # pragma: no cover - another numba's layout
+            return out
+        out.append(os.path.join(numba.config.CACHE_DIR, sub))
+    return out
+
+
+def drop_stale_cache(package_dir: str, caches: list[str] | None = None) -> bool:
+    """Remove numba's cached kernels (``*.nbi``, ``*.nbc``) from each of ``caches`` (default:
+    :func:`cache_dirs`) that was not filled from the package's present sources (:func:`source_digest`);
+    returns whether it removed any. A cache it cannot write (a read-only install) is left alone.
+
+    A process started before an edit still holds the old code: a kernel it compiles for the first
+    time afterwards is written to the cache from the old sources. Restart such processes after an
+    edit (or clear ``__pycache__``)."""
+    want, dropped = source_digest(package_dir), False
+    for cache in caches if caches is not None else cache_dirs(package_dir):
+        stamp = os.path.join(cache, SOURCE_DIGEST_FILE)
+        try:
+            with open(stamp) as f:
+                if f.read() == want:
+                    continue
+        except OSError:
+            pass
+        try:
+            os.makedirs(cache, exist_ok=True)
+            for name in os.listdir(cache):
+                path = os.path.join(cache, name)
+                if name.endswith((".nbi", ".nbc")) and os.path.isfile(path):
+                    os.remove(path)
+                    dropped = True
+            part = f"{stamp}.{os.getpid()}"
+            with open(part, "w") as f:
+                f.write(want)
+            os.replace(part, stamp)  # whole or not at all, for processes importing at once
+        except OSError:
+            continue
+    return dropped
 
 
 drop_stale_cache(os.path.dirname(os.path.abspath(__file__)))
