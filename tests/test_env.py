@@ -169,6 +169,46 @@ def test_bad_actions_raise_and_leave_the_env_unchanged(bad, match):
     assert_same(e.step(good), clean.step(good))
 
 
+def test_actions_that_are_not_numbers_or_have_the_wrong_shape_are_refused_on_every_face():
+    """Strings, dicts and shapes that the action mode would broadcast (a residual or the shield
+    adds C1's (B, N, 2) actions) raise ValueError before anything moves."""
+    import gymnasium
+
+    from vs_formation_env.task import EnvOptions, FormationCore
+    from vs_formation_env.vector import FormationVecEnv
+
+    e, clean = vfe.parallel_env("paper_set1"), vfe.parallel_env("paper_set1")
+    good = {a: np.array([0.2, 0.1]) for a in e.possible_agents}
+    for x in (e, clean):
+        x.reset(seed=0)
+    with pytest.raises(ValueError, match="action of robot_1 must be 2 numbers, got \\['a', 'b'\\]"):
+        e.step({**good, "robot_1": ["a", "b"]})
+    assert_same(e.step(good), clean.step(good))
+    g = gymnasium.make("vs_formation_env/Formation-v0")
+    g.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be an array of 6 numbers"):
+        g.step({"robot_0": [0, 0]})
+    r = vfe.parallel_env("paper_set1", action_mode="residual")
+    r.reset(seed=0)
+    with pytest.raises(ValueError, match="actions must have shape \\(N, 2\\) = \\(3, 2\\), got \\(2,\\)"):
+        r.step_array(np.array([0.1, 0.2]))
+    with pytest.raises(ValueError, match="array of numbers"):
+        r.step_array([[0, "x"], [0, 0], [0, 0]])
+    assert r.core.sim.steps[0] == 0
+    core = FormationCore(vfe.get_scenario("paper_set1"), 4, EnvOptions(shield_clearance=0.3))
+    core.reset(seed=0)
+    for step in (core.act, core.act_observe):
+        for shape in ((2,), (1, 1, 2), (4, 1, 2), (1, 3, 2)):
+            with pytest.raises(ValueError, match="actions must have shape \\(B, N, 2\\) = \\(4, 3, 2\\)"):
+                step(np.zeros(shape))
+    assert (core.sim.steps == 0).all()
+    venv = FormationVecEnv("paper_set1", n_envs=2)
+    venv.reset()
+    with pytest.raises(ValueError, match="actions must have shape \\(6, 2\\), got \\(2, 6\\)"):
+        venv.step(np.zeros((2, 6)))  # the transpose: the same size, the robots scrambled
+    assert (venv.core.sim.steps == 0).all()
+
+
 def test_out_of_range_actions_are_clipped():
     e = vfe.parallel_env("paper_set1")
     e.reset(seed=0)

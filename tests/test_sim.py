@@ -160,6 +160,24 @@ def test_mismatched_robot_counts_are_rejected():
         FormationSim([get_scenario("paper_set3_n2"), get_scenario("paper_set3_n4")])
 
 
+def test_one_env_id_may_be_a_plain_or_a_numpy_integer():
+    """``env_ids=1`` resets env 1 as ``[1]`` does, through the core too (its clock and C1 used to
+    iterate a 0-d array and fail after the simulator had reset the env)."""
+    from vs_formation_env.task import EnvOptions, FormationCore
+
+    cores = [FormationCore(get_scenario("paper_set1"), 3, EnvOptions()) for _ in range(4)]
+    for core, ids in zip(cores, ([1], 1, np.int64(1), np.array(1)), strict=True):
+        core.reset(seed=0)
+        core.act_observe(np.full((3, 3, 2), 0.2))
+        core.reset(seed=7, env_ids=ids)
+        np.testing.assert_array_equal(core.sim.steps, [1, 0, 1])
+    for core in cores[1:]:
+        for x, y in zip(core.sim.record.arrays(), cores[0].sim.record.arrays(), strict=True):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(core.base, cores[0].base)
+        np.testing.assert_array_equal(core.clock.reached_at, cores[0].clock.reached_at)
+
+
 def test_reset_rejects_bad_arguments_and_changes_nothing():
     sim = FormationSim(get_scenario("paper_set1"), n_envs=2)
     sim.reset(seed=0)

@@ -193,7 +193,14 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
     def step_array(self, actions: np.ndarray) -> tuple:
         """Step under ``(N, 2)`` finite actions in the action space's units (agent order), without
         the dicts: ``(record, rewards (N,), terminated, truncated)``."""
-        return self._advance(actions)[:4]
+        n = len(self.possible_agents)
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be an (N, 2) = ({n}, 2) array of numbers") from None
+        if a.shape != (n, 2):
+            raise ValueError(f"actions must have shape (N, 2) = ({n}, 2), got {a.shape}")
+        return self._advance(a)[:4]
 
     def _advance(self, actions: np.ndarray, checked: bool = False) -> tuple:
         """:meth:`step_array` with the observations: ``(record, rewards (N,), terminated, truncated,
@@ -228,6 +235,13 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
                 shape = np.shape(actions[a])
                 if shape != (2,):
                     raise ValueError(f"action of {a} must have shape (2,), got {shape}")
+            for a in self.agents:  # the shapes are right, so some action is not numbers
+                try:
+                    np.asarray(actions[a], dtype=np.float64)
+                except (ValueError, TypeError):
+                    raise ValueError(f"action of {a} must be 2 numbers, got {actions[a]!r}") from None
+            if out is None:
+                raise ValueError("actions must be 2 numbers per agent")
         if not all_finite(out):
             bad = [a for i, a in enumerate(self.agents) if not np.isfinite(out[i]).all()]
             raise ValueError(f"action of {bad[0]} must be finite, got {out[self.agents.index(bad[0])].tolist()}")

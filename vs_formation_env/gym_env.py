@@ -76,8 +76,11 @@ class FormationGymEnv(gymnasium.Env):
         return self._observation(), self._info()
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = np.asarray(action, dtype=np.float64)
         n = len(self.par.possible_agents)
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (ValueError, TypeError):
+            raise ValueError(f"action must be an array of {2 * n} numbers, got {action!r}") from None
         if a.shape != (2 * n,):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
         if not all_finite(a):

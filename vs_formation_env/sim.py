@@ -572,6 +572,10 @@ class FormationSim:
     :param n_envs: B; required with a single scenario or a callable.
 
     After :meth:`reset`, :attr:`record` holds the current :class:`StepRecord`.
+    The state arrays (:attr:`pose`, :attr:`s`, :attr:`t`, :attr:`steps`, :attr:`epochs`,
+    :attr:`last_action`, :attr:`params`) are the simulator's own: read them, and change them only
+    through its methods (the kernels keep references to them between steps, see
+    :meth:`state_arguments`).
     Seeding: ``reset(seed=k)`` gives env ``b`` the generator
     ``np.random.default_rng(k + b)``, ``reset(seed=[k0, k1, ...])`` one seed per
     env; without a seed the generators go on.
@@ -919,11 +923,15 @@ class FormationSim:
         or a bool is refused, not rounded to an env."""
         if env_ids is None:
             return list(range(self.n_envs))
-        given = np.atleast_1d(np.asarray(env_ids))
-        ok = given.ndim == 1 and (given.size == 0 or given.dtype.kind in "iu")
-        ids = [int(b) for b in given] if ok else []
+        if isinstance(env_ids, np.ndarray):  # an integer array, or a 0-d one
+            ok = env_ids.ndim <= 1 and (env_ids.size == 0 or env_ids.dtype.kind in "iu")
+            items, shown = env_ids.reshape(-1).tolist(), env_ids.tolist()
+        else:  # a sequence of integers, or one integer
+            items = list(env_ids) if isinstance(env_ids, (list, tuple, range)) else [env_ids]
+            ok = all(isinstance(b, (int, np.integer)) and not isinstance(b, bool) for b in items)
+            shown = env_ids
+        ids = [int(b) for b in items] if ok else []
         if not ok or any(not 0 <= b < self.n_envs for b in ids) or len(set(ids)) != len(ids):
-            shown = given.tolist() if given.dtype != object else list(given.ravel())
             raise ValueError(f"env_ids must be distinct integers in [0, {self.n_envs}), got {shown!r}")
         return ids
 

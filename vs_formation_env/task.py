@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _jit
 from ._jit import jit
-from .config import FIELD_NAMES, check_choice, check_int, check_number, reject_unknown
+from .config import FIELD_NAMES, all_finite, check_choice, check_int, check_number, reject_unknown
 from .controllers import C1Gains, C1Policy, _c1_kernel, _restamp
 from .observation import ObsLayout, _obs_kernel, build_observations
 from .record import (
@@ -270,8 +270,9 @@ class FormationCore:
 
     def reset(self, seed=None, env_ids=None, poses=None) -> StepRecord:
         """Reset the simulator's envs (see :meth:`FormationSim.reset`), then C1 and the clock on them."""
-        rec = self.sim.reset(seed=seed, env_ids=env_ids, poses=poses)
-        self.sync(env_ids)
+        ids = None if env_ids is None else self.sim._check_ids(env_ids)  # one form for all three
+        rec = self.sim.reset(seed=seed, env_ids=ids, poses=poses)
+        self.sync(ids)
         return rec
 
     def snapshot(self, b: int) -> Snapshot:
@@ -290,8 +291,8 @@ class FormationCore:
             )
         for x in snapshots:
             check_snapshot(x, self.sim.n_robots)
-        rec = self.sim.restore([x.sim for x in snapshots], env_ids)
         ids = self.sim._check_ids(env_ids)
+        rec = self.sim.restore([x.sim for x in snapshots], ids)
         self.c1.restore(self.sim, ids, [x.c1 for x in snapshots])
         self.clock.reset(rec, ids)
         self.clock.reached_at[ids] = [x.reached_at for x in snapshots]
@@ -357,6 +358,7 @@ class FormationCore:
             An env whose episode ends inside the period is not stepped again (``FormationSim.step``'s
             mask), so its record is its terminal state.
         """
+        action = self._checked(action)
         if active is None and self.options.decision_period == 1:  # the common case, without the masks
             rec = self.step(self.to_physical(action))
             if metrics is not None:
@@ -393,12 +395,13 @@ class FormationCore:
         costs about a microsecond, which is most of a one-env step.
 
         :param checked: the face has checked that ``action`` is a finite float64 ``(B, N, 2)``
-            array (see ``FormationSim.step_inputs``); the physical action made of it is then
-            finite too, and is not checked again."""
+            array, so it is not checked again (the physical action made of it is finite too)."""
         sim = self.sim
         if self.options.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
             return (*self.act(action, metrics), self.observations())
-        mask, physical, old_team, out = sim.step_inputs(self.to_physical(action), checked=checked)
+        if not checked:
+            action = self._checked(action)
+        mask, physical, old_team, out = sim.step_inputs(self.to_physical(action), checked=True)
         B, N = sim.n_envs, sim.n_robots
         rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
         obs = np.empty((B, N, self.layout.size), dtype=np.float32)
@@ -408,6 +411,20 @@ class FormationCore:
         if metrics is not None:
             metrics.update(rec, sim.dt)
         return rec, rewards, terminated, truncated, obs
+
+    def _checked(self, action) -> np.ndarray:
+        """``action`` as a finite float64 ``(B, N, 2)`` array, or a ValueError that says what is wrong
+        (before the action mode broadcasts it against C1's actions)."""
+        B, N = self.sim.n_envs, self.sim.n_robots
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be a (B, N, 2) = {(B, N, 2)} array of numbers") from None
+        if a.shape != (B, N, 2):
+            raise ValueError(f"actions must have shape (B, N, 2) = {(B, N, 2)}, got {a.shape}")
+        if not all_finite(a):
+            raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
+        return a
 
     def _kernel_plan(self) -> tuple:
         """The arguments of :func:`_act_observe_kernel` that are the same at every step: the

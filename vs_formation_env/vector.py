@@ -137,7 +137,14 @@ class FormationVecEnv(DrawsFrames, VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if not self._started:
             raise RuntimeError("reset() the VecEnv before stepping it")
-        a = np.asarray(self._actions, dtype=np.float64).reshape(self.n_formations, self.n_robots, 2)
+        want = (self.num_envs, *self.action_space.shape)
+        try:
+            a = np.asarray(self._actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be an array of numbers of shape {want}; nothing was stepped") from None
+        if a.shape != want:  # a transposed or flat array of the same size would scramble the robots
+            raise ValueError(f"actions must have shape {want}, got {a.shape}; nothing was stepped")
+        a = a.reshape(self.n_formations, self.n_robots, 2)
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
         core = self.core
