@@ -89,6 +89,24 @@ def test_one_iteration_on_two_env_runners_writes_config_and_checkpoint(run):
     assert summary["agent_steps"] == 600 and summary["iterations"] == 1
 
 
+def test_a_relative_out_holds_the_run(tmp_path):
+    """RLlib saves checkpoints through pyarrow, which takes no relative path: a run with
+    ``--out rel/run`` (as the README writes it) failed at its first checkpoint."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "train.rllib_ppo", *SMALL, "--num-env-runners", "0", "--total-timesteps", "600"]
+        + ["--out", os.path.join("rel", "run")],
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": ROOT},
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = str(tmp_path / "rel" / "run")
+    assert rllib_ppo.last_checkpoint(out) is not None
+    assert read(os.path.join(out, "config.json"))["out"] == out
+
+
 def test_resume_refuses_a_changed_flag_then_continues(run):
     out, _ = run
     last_path = os.path.join(out, "checkpoints", "last.json")

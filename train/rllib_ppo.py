@@ -558,7 +558,8 @@ def parse_args(argv=None) -> Args:
             k: saved[k] for k in Args.__dataclass_fields__ if k in saved and k not in given | {"resume", "force", "out"}
         }
         args = dataclasses.replace(args, **keep)
-    return args
+    # absolute: RLlib saves checkpoints through pyarrow, which refuses a relative path ("empty scheme")
+    return dataclasses.replace(args, out=os.path.abspath(args.out)) if args.out else args
 
 
 def _read_config(out: str) -> dict:
