@@ -224,6 +224,20 @@ def test_out_that_is_a_file(tmp_path, capsys):
     assert "is a file, not a folder" in capsys.readouterr().err
 
 
+def test_a_flag_left_out_on_resume_keeps_the_run_s_value(tmp_path):
+    """Resuming without repeating a flag continues the run as it was, reporting flags included: a
+    run without evaluations (--eval-freq 0) used to resume with the default evaluations."""
+    out = tmp_path / "run"
+    assert residual_ppo.main(SMALL + ["--eval-freq", "0", "--total-timesteps", "300", "--out", str(out)]) == 0
+    args = residual_ppo.parse_args(["--resume", "--total-timesteps", "600", "--out", str(out)])
+    saved = json.loads((out / "config.json").read_text())
+    assert args.eval_freq == 0 and args.scenario == saved["scenario"] and args.n_envs == saved["n_envs"]
+    assert args.total_timesteps == 600
+    assert residual_ppo.main(["--resume", "--total-timesteps", "600", "--out", str(out)]) == 0
+    assert not (out / "eval").exists() and not (out / "eval_final").exists()
+    assert json.loads((out / "config.json").read_text())["eval_freq"] == 0
+
+
 def test_resume_seeds_new_episodes():
     a = residual_ppo.Args()
     assert residual_ppo.resume_seed(a, 1000) != residual_ppo.resume_seed(a, 2000)
@@ -572,10 +586,11 @@ def test_a_failing_screen_writes_nothing_and_an_old_run_resumes_only_as_it_was(t
     config = json.loads((old / "config.json").read_text())
     del config["lr_schedule"]
     (old / "config.json").write_text(json.dumps(config))
-    assert residual_ppo.main(SMALL + ["--total-timesteps", "1200", "--resume", "--out", str(old)]) == 2
+    resumed = SMALL + ["--total-timesteps", "1200", "--resume", "--out", str(old)]
+    assert residual_ppo.main(resumed + ["--lr-schedule", "linear"]) == 2
     assert "--lr-schedule 'constant' -> 'linear'" in capsys.readouterr().err
-    resumed = SMALL + ["--lr-schedule", "constant", "--total-timesteps", "1200", "--resume", "--out", str(old)]
-    assert residual_ppo.main(resumed) == 0
+    assert residual_ppo.main(resumed) == 0  # the flag left out: the run's own, constant, rate
+    assert json.loads((old / "config.json").read_text())["lr_schedule"] == "constant"
 
 
 def test_a_resumed_curriculum_starts_from_the_weights_it_had_reached(tmp_path, monkeypatch):

@@ -159,8 +159,9 @@ class Args:
     simulator (and anything else on the machine) several-fold when the cores are shared."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """One ``--flag`` per field of :class:`Args`, its help text the field's docstring."""
+def build_parser(suppress_defaults: bool = False) -> argparse.ArgumentParser:
+    """One ``--flag`` per field of :class:`Args`, its help text the field's docstring
+    (``suppress_defaults``: a parser whose namespace holds only the flags given)."""
     import ast
     import inspect
 
@@ -179,17 +180,39 @@ def build_parser() -> argparse.ArgumentParser:
     for f in dataclasses.fields(Args):
         flag = "--" + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        given = argparse.SUPPRESS if suppress_defaults else default
         if isinstance(default, bool):
-            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=docs.get(f.name))
+            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=given, help=docs.get(f.name))
         elif isinstance(default, list):
             ap.add_argument(
-                flag, type=int, nargs="+", default=default, help=docs.get(f.name, "") + " (default: %(default)s)"
+                flag, type=int, nargs="+", default=given, help=docs.get(f.name, "") + f" (default: {default})"
             )
         else:
             ap.add_argument(
-                flag, type=type(default), default=default, help=docs.get(f.name, "") + " (default: %(default)s)"
+                flag, type=type(default), default=given, help=docs.get(f.name, "") + f" (default: {default})"
             )
     return ap
+
+
+def parse_args(argv=None) -> Args:
+    """The flags; with ``--resume``, a flag not given takes the run's value from its ``config.json``
+    (for a flag newer than the run, what the run did: :data:`BEFORE_THE_FLAG`)."""
+    args = Args(**vars(build_parser().parse_args(argv)))
+    if not args.resume:
+        return args
+    given = set(vars(build_parser(suppress_defaults=True).parse_args(argv)))
+    try:
+        with open(os.path.join(args.out, CONFIG_NAME), encoding="utf-8") as fh:
+            saved = json.load(fh)
+    except (OSError, ValueError):
+        return args  # check_out says that there is no run to continue
+    if not isinstance(saved, dict):
+        return args
+    saved = {**BEFORE_THE_FLAG, **saved}
+    keep = {
+        k: saved[k] for k in Args.__dataclass_fields__ if k in saved and k not in given | {"resume", "force", "out"}
+    }
+    return dataclasses.replace(args, **keep)
 
 
 #: Flags that may change on ``--resume`` (how long, where and how often to report); the others define the run.
@@ -776,8 +799,7 @@ def train(a: Args) -> int:
 
 
 def main(argv=None) -> int:
-    ns = build_parser().parse_args(argv)
-    args = Args(**vars(ns))
+    args = parse_args(argv)
     problem = missing_extra(("stable_baselines3", "torch"), "train", "training")
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)
