@@ -1,6 +1,6 @@
 """Every speed figure of the README, each against its peer in the same run, in paired blocks.
 
-    python benchmarks/run.py                # every figure (about 10 min); writes benchmarks/results.json
+    python benchmarks/run.py                # every figure (about 2 min); writes benchmarks/results.json
     python benchmarks/run.py --quick        # the same figures from shorter blocks, under 2 minutes
     python benchmarks/run.py --contended    # adds B = 1024 and training speed beside two busy processes
     python benchmarks/run.py --scaling      # adds cost per env-step over N robots x M obstacles
@@ -303,11 +303,18 @@ def _fmt(rate: float) -> str:
     return f"{rate / 1e6:.2f} M" if rate >= 1e6 else f"{rate / 1e3:.1f} k" if rate >= 1e4 else f"{rate:,.0f}"
 
 
+def _flags(results: dict) -> str:
+    """The flags of the run that made ``results``, as its command line had them."""
+    given = [("--quick", results.get("quick")), ("--scaling", "scaling" in results)]
+    given.append(("--contended", "contended" in results))
+    return "".join(f" {name}" for name, on in given if on)
+
+
 def render(results: dict) -> str:
     """The README's speed table (markdown) from a results dict."""
     m = results["machine"]
     lines = [
-        f"Measured by `python benchmarks/run.py{' --quick' if results['quick'] else ''}` on "
+        f"Measured by `python benchmarks/run.py{_flags(results)}` on "
         f"{results['date']}, {m['cpus']} CPU cores ({m['platform']}), Python {m['python']}, numba {m['numba']}.",
         "",
         "| figure | ours | peer | ratio (median of paired blocks, range) |",
