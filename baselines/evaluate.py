@@ -447,6 +447,14 @@ def _num(x: float | None, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
+def _p_value(p: float | None) -> str:
+    """A p-value for a table: two significant digits however small (``_num`` would print a tiny
+    one as 0), and ``< 1e-300`` where the normal approximation's tail underflows to 0."""
+    if p is None:
+        return "-"
+    return "< 1e-300" if p == 0 else f"{p:.2g}"
+
+
 def summary_markdown(rows: list[dict]) -> str:
     head = "| scenario | policy | law | dt (s) | perturb | n | " + " | ".join(SUMMARY_COLUMNS) + " |"
     lines = [head, "|" + "---|" * (6 + len(SUMMARY_COLUMNS))]
@@ -486,7 +494,7 @@ def comparison_markdown(comps: list[dict]) -> str:
         who = c["policy"] if len(baselines) == 1 else f"{c['policy']} vs {c['baseline']}"
         lines.append(
             f"| {c['scenario']} | {c['dt']:g} | {c['perturb']:g} | {who} | {c['n_seeds']} | {ratio} "
-            f"| {median} | {_num(f.get('wilcoxon_p'), 2)} | {f.get('better', 0)} / {f.get('worse', 0)} "
+            f"| {median} | {_p_value(f.get('wilcoxon_p'))} | {f.get('better', 0)} / {f.get('worse', 0)} "
             f"| {c['collision_runs']['policy']} vs {c['collision_runs']['baseline']} "
             f"| {c['unfinished_runs']['policy']} vs {c['unfinished_runs']['baseline']} | {diff} |"
         )

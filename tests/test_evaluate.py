@@ -255,3 +255,10 @@ def test_an_out_folder_of_other_files_is_refused_and_kept(tmp_path, capsys):
     assert not list(prev.glob("*.png"))  # replaced whole: no stale figures
     (prev / "results.json").write_text("{}")  # a results.json that is not ours
     assert run_cli(["--out", str(prev), "--quiet", "--no-figures"], capsys)[0] == 2
+
+
+def test_p_values_keep_two_digits_however_small():
+    """summary.md printed a Wilcoxon p of 3e-14 as 0 (the spread formatter's rounding)."""
+    from baselines.evaluate import _p_value
+
+    assert [_p_value(p) for p in (0.0213, 3e-14, 0.0, None)] == ["0.021", "3e-14", "< 1e-300", "-"]
