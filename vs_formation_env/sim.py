@@ -562,6 +562,21 @@ def check_state(x, n_robots: int) -> None:
             raise ValueError(f"state.{name} must hold {'no NaN' if inf_ok else 'finite numbers'}")
 
 
+def check_actions(actions, n_envs: int, n_robots: int) -> np.ndarray:
+    """``actions`` as a finite float64 ``(B, N, 2)`` array, or a ValueError that says what is wrong
+    (the simulator's physical actions, and the env actions a core turns into them)."""
+    B, N = n_envs, n_robots
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"actions must be a (B, N, 2) = {(B, N, 2)} array of numbers") from None
+    if a.shape != (B, N, 2):
+        raise ValueError(f"actions must have shape (B, N, 2) = {(B, N, 2)}, got {a.shape}")
+    if not all_finite(a):
+        raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
+    return a
+
+
 class FormationSim:
     """B formation tasks of N unicycle robots each, stepped together.
 
@@ -830,15 +845,7 @@ class FormationSim:
             checked again."""
         if self.record is None:
             raise RuntimeError("call reset() before step()")
-        a = actions
-        if not checked:
-            a = np.asarray(actions, dtype=np.float64)
-            if a.shape != (self.n_envs, self.n_robots, 2):
-                raise ValueError(
-                    f"actions must have shape (B, N, 2) = {(self.n_envs, self.n_robots, 2)}, got {a.shape}"
-                )
-            if not all_finite(a):
-                raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
+        a = actions if checked else check_actions(actions, self.n_envs, self.n_robots)
         mask = self._everyone
         if active is not None:
             mask = np.asarray(active)

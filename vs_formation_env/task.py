@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _jit
 from ._jit import jit
-from .config import FIELD_NAMES, all_finite, check_choice, check_int, check_number, reject_unknown
+from .config import FIELD_NAMES, check_choice, check_int, check_number, reject_unknown
 from .controllers import C1Gains, C1Policy, _c1_kernel, _restamp
 from .observation import ObsLayout, _obs_kernel, build_observations
 from .record import (
@@ -44,7 +44,7 @@ from .record import (
     T_V,
     StepRecord,
 )
-from .sim import EnvState, FormationSim, _step_kernel, check_state
+from .sim import EnvState, FormationSim, _step_kernel, check_actions, check_state
 
 #: ``absolute``: the action is (v, w); ``residual``: a correction added to C1's action.
 ACTION_MODES = ("absolute", "residual")
@@ -358,7 +358,7 @@ class FormationCore:
             An env whose episode ends inside the period is not stepped again (``FormationSim.step``'s
             mask), so its record is its terminal state.
         """
-        action = self._checked(action)
+        action = check_actions(action, self.sim.n_envs, self.sim.n_robots)  # before the mode broadcasts it
         if active is None and self.options.decision_period == 1:  # the common case, without the masks
             rec = self.step(self.to_physical(action))
             if metrics is not None:
@@ -400,7 +400,7 @@ class FormationCore:
         if self.options.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
             return (*self.act(action, metrics), self.observations())
         if not checked:
-            action = self._checked(action)
+            action = check_actions(action, sim.n_envs, sim.n_robots)
         mask, physical, old_team, out = sim.step_inputs(self.to_physical(action), checked=True)
         B, N = sim.n_envs, sim.n_robots
         rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
@@ -411,20 +411,6 @@ class FormationCore:
         if metrics is not None:
             metrics.update(rec, sim.dt)
         return rec, rewards, terminated, truncated, obs
-
-    def _checked(self, action) -> np.ndarray:
-        """``action`` as a finite float64 ``(B, N, 2)`` array, or a ValueError that says what is wrong
-        (before the action mode broadcasts it against C1's actions)."""
-        B, N = self.sim.n_envs, self.sim.n_robots
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"actions must be a (B, N, 2) = {(B, N, 2)} array of numbers") from None
-        if a.shape != (B, N, 2):
-            raise ValueError(f"actions must have shape (B, N, 2) = {(B, N, 2)}, got {a.shape}")
-        if not all_finite(a):
-            raise ValueError("actions must be finite (found NaN or inf); nothing was stepped")
-        return a
 
     def _kernel_plan(self) -> tuple:
         """The arguments of :func:`_act_observe_kernel` that are the same at every step: the
