@@ -814,7 +814,7 @@ class FormationSim:
         )
         return self.record
 
-    def step(self, actions, active=None) -> StepRecord:
+    def step(self, actions, active=None, *, checked: bool = False) -> StepRecord:
         """Advance every env by one control period ``dt`` under ``actions``.
 
         :param actions: ``(B, N, 2)`` array of ``(v, w)`` in m/s and rad/s; finite
@@ -824,8 +824,9 @@ class FormationSim:
         :param active: optional ``(B,)`` bool mask: envs where it is False are not
             stepped (their state, clock and record stay as they are, bit for bit; their
             actions are ignored). Default: every env.
+        :param checked: as in :meth:`step_inputs`.
         """
-        mask, a, old_team, out = self.step_inputs(actions, active)
+        mask, a, old_team, out = self.step_inputs(actions, active, checked=checked)
         previous = self.record
         pick(_step_kernel, self.n_envs)(*self._state_arguments, mask, a, old_team, *out)
         if mask is not self._everyone and not mask.all():

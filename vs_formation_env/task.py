@@ -338,10 +338,10 @@ class FormationCore:
         clearance = np.minimum(rec.obstacle_clearance, rec.robot_clearance) - inflate
         return clearance < self.options.shield_clearance
 
-    def step(self, physical: np.ndarray, active=None) -> StepRecord:
+    def step(self, physical: np.ndarray, active=None, *, checked: bool = False) -> StepRecord:
         """Step the simulator under ``(B, N, 2)`` physical actions (envs of the mask ``active`` only);
-        C1's next action is computed at once."""
-        rec = self.sim.step(physical, active=active)
+        C1's next action is computed at once. ``checked``: see ``FormationSim.step_inputs``."""
+        rec = self.sim.step(physical, active=active, checked=checked)
         self.base = self.c1.act(self.sim)
         return rec
 
@@ -360,7 +360,7 @@ class FormationCore:
         """
         action = check_actions(action, self.sim.n_envs, self.sim.n_robots)  # before the mode broadcasts it
         if active is None and self.options.decision_period == 1:  # the common case, without the masks
-            rec = self.step(self.to_physical(action))
+            rec = self.step(self.to_physical(action), checked=True)  # finite: made of a checked action
             if metrics is not None:
                 metrics.update(rec, self.sim.dt)
             return (rec, *self.outcome(rec))
@@ -372,7 +372,7 @@ class FormationCore:
             zeros = np.zeros(self.sim.n_envs, dtype=np.bool_)
             return self.sim.record, np.zeros((self.sim.n_envs, self.sim.n_robots)), zeros, zeros.copy()
         for _ in range(self.options.decision_period):
-            rec = self.step(self.to_physical(action), active=None if running.all() else running)
+            rec = self.step(self.to_physical(action), active=None if running.all() else running, checked=True)
             rewards, te, tr = self.outcome(rec)
             if total is None:
                 total = np.where(running[:, None], rewards, 0.0) if active is not None else rewards
