@@ -518,7 +518,7 @@ def test_a_linear_learning_rate_survives_a_checkpoint_and_resume(tmp_path, capsy
 
 
 def test_trapped_snapshots_are_where_c1_ends_trapped():
-    from vs_formation_env.task import trapped_snapshots
+    from train.trapped import trapped_snapshots
 
     fields = [vfe.random_field("medium", k, "train") for k in range(24)]
     snaps = trapped_snapshots(fields)

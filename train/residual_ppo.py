@@ -124,7 +124,7 @@ class Args:
     trapped_starts: float = 0.0
     """Share of resets (0: off) that start where C1 stays stuck instead of on a fresh field: on each
     hard field (see ``--hard-fraction``) where C1 ends with a robot trapped, the moment that robot's
-    last trapped spell began (``vs_formation_env.task.trapped_snapshots``). The episode goes on from
+    last trapped spell began (``train.trapped.trapped_snapshots``). The episode goes on from
     there. Needs a ``random_<level>_train`` scenario."""
     curriculum: str = ""
     """A level to start on (e.g. ``easy``; empty: off): its share of episodes falls linearly from 1 to 0
@@ -363,7 +363,7 @@ def write_hard_seeds(a: Args, hard: list[int]) -> None:
 def trapped_starts(a: Args, hard: list[int]) -> list:
     """The ``--trapped-starts`` snapshots: C1 run on the hard fields, each taken where a robot's
     last trapped spell began (deterministic, so a resumed run rebuilds the same ones)."""
-    from vs_formation_env.task import trapped_snapshots
+    from train.trapped import trapped_snapshots
 
     snaps = [x for x in trapped_snapshots(training_fields(a, hard)) if x is not None]
     if not snaps:

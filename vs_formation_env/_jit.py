@@ -21,6 +21,14 @@ Options, and why:
 * no ``fastmath``: results must be bit-identical between a batch of B and B
   batches of one, and across processes. Fast-math reassociation would break it.
 
+Named bundles: kernels take a few ``NamedTuple`` s of arrays (``sim.SimArrays``,
+``controllers.C1Arrays``, ``record.RecordArrays``, ...) rather than dozens of positional arrays.
+numba's dispatcher recognises a plain tuple's types in C but a named tuple's only in Python,
+which costs about 2.5 us per bundle and call. A caller that calls one kernel with arguments of the
+same types at every step (the one-call step of the single-env faces) therefore binds the compiled
+function once (:func:`entry_point`) and calls it without the dispatcher: in a measurement of one
+call with 45 arrays, 4.5 us that way against 6.5 us for 45 flat arguments through the dispatcher.
+
 Threading layer: ``forksafe`` unless the user chose one (``NUMBA_THREADING_LAYER``).
 numba's default picks GNU OpenMP when TBB is absent, and a process forked after
 a parallel kernel ran under GNU OpenMP dies in its first parallel kernel
@@ -142,6 +150,21 @@ def jit_parallel(fn):
     twin.__module__ = fn.__module__
     serial.parallel = numba.njit(parallel=True, **_OPTIONS)(twin)
     return serial
+
+
+def entry_point(kernel, args: tuple):
+    """The compiled function that ``kernel`` runs for arguments of the types of ``args`` (compiled,
+    or loaded from the cache, now), to call without numba's type dispatch.
+
+    The caller promises that every later call passes arguments of those same types: the compiled
+    function converts its arguments by the types it was compiled for and checks none of them.
+    Where numba does not offer the compiled function (another numba's layout), ``kernel`` itself."""
+    try:
+        signature = tuple(numba.typeof(a) for a in args)
+        kernel.compile(signature)
+        return kernel.get_overload(signature)
+    except (AttributeError, KeyError, TypeError, ValueError):  # pragma: no cover - another numba
+        return kernel
 
 
 def _parallel_pays() -> bool:

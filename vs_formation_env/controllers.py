@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import prange
@@ -135,9 +135,24 @@ def body_error(x, y, th, xr, yr, thr):
     return ex, ey, wrap_angle(thr - th)
 
 
+class C1Arrays(NamedTuple):
+    """C1's batched arrays, as one bundle for the kernels (:meth:`C1Policy.arrays`)."""
+
+    stamp: np.ndarray  #: (B, 2) int64 the ``(epoch, step)`` each env's action was computed for
+    ids: np.ndarray  #: (B,) int64 scratch: the envs whose action is stale
+    gains: np.ndarray  #: (5,) ``c1, c2, c3, c4, k_p`` (eqs. 8-9, 23)
+    ra: np.ndarray  #: (B, N, 3) the replanned reference R_a (eqs. 12-13)
+    active: np.ndarray  #: (B, N) bool: eta was 1 at the last step (R_a is being integrated)
+    action: np.ndarray  #: (B, N, 2) the latest actions (v, w)
+    reference: np.ndarray  #: (B, N, 5) the reference of those actions, columns ``REF_*``
+
+
 @jit_parallel
-def _c1_kernel(ids, pose, rec, params, gains, ra, active, action, ref):
-    """C1 for the envs ``ids``: the reference (eqs. 8-13), then the tracking law (eq. 23)."""
+def _c1_kernel(ids, pose, robot, params, c1_arrays):
+    """C1 for the envs ``ids`` at the poses ``pose`` with the record's ``robot`` columns: the
+    reference (eqs. 8-13), then the tracking law (eq. 23), into ``c1_arrays`` (:class:`C1Arrays`)."""
+    ra, active, action, ref = c1_arrays.ra, c1_arrays.active, c1_arrays.action, c1_arrays.reference
+    gains = c1_arrays.gains
     n = pose.shape[1]
     c1, c2, c3, c4, kp = gains[0], gains[1], gains[2], gains[3], gains[4]
     for q in prange(ids.shape[0]):
@@ -145,12 +160,12 @@ def _c1_kernel(ids, pose, rec, params, gains, ra, active, action, ref):
         dt, vmax, wmax = params[b, P_DT], params[b, P_VMAX], params[b, P_WMAX]
         for i in range(n):
             x, y, th = pose[b, i, X], pose[b, i, Y], pose[b, i, TH]
-            vr, wr = rec[b, i, R_VD], rec[b, i, R_WD]
-            if rec[b, i, R_ETA] != 0.0:
+            vr, wr = robot[b, i, R_VD], robot[b, i, R_WD]
+            if robot[b, i, R_ETA] != 0.0:
                 if not active[b, i]:  # eta switched 0 -> 1: R_a starts at the reference, here the desired pose
-                    ra[b, i, 0], ra[b, i, 1], ra[b, i, 2] = rec[b, i, R_XD], rec[b, i, R_YD], rec[b, i, R_THD]
+                    ra[b, i, 0], ra[b, i, 1], ra[b, i, 2] = robot[b, i, R_XD], robot[b, i, R_YD], robot[b, i, R_THD]
                     active[b, i] = True
-                lpx, lpy = -kp * rec[b, i, R_GX], -kp * rec[b, i, R_GY]  # l_p
+                lpx, lpy = -kp * robot[b, i, R_GX], -kp * robot[b, i, R_GY]  # l_p
                 psi_v, psi_w = to_body(math.cos(th), math.sin(th), lpx, lpy)  # eq. 8
                 vr += c3 * psi_v  # eqs. 9-10
                 wr += c4 * psi_w
@@ -158,7 +173,7 @@ def _c1_kernel(ids, pose, rec, params, gains, ra, active, action, ref):
                 ra[b, i, 0], ra[b, i, 1], ra[b, i, 2] = arc_step(xr, yr, thr, vr, wr, dt)
             else:
                 active[b, i] = False
-                xr, yr, thr = rec[b, i, R_XD], rec[b, i, R_YD], rec[b, i, R_THD]
+                xr, yr, thr = robot[b, i, R_XD], robot[b, i, R_YD], robot[b, i, R_THD]
             ex, ey, eth = body_error(x, y, th, xr, yr, thr)
             v, w = tracking_law(ex, ey, eth, vr, wr, c1, c2)
             action[b, i, 0] = saturate(v, vmax)
@@ -347,14 +362,14 @@ class _BatchedPolicy:
 
 
 @jit
-def _restamp(epochs, steps, stamp, out) -> int:
-    """Write the envs whose ``(epoch, step)`` differs from their stamp into ``out``, stamp them
+def _restamp(epochs, steps, stamp, ids) -> int:
+    """Write the envs whose ``(epoch, step)`` differs from their stamp into ``ids``, stamp them
     with it (their actions are computed next), and return their count."""
     count = 0
     for b in range(epochs.shape[0]):
         if epochs[b] != stamp[b, 0] or steps[b] != stamp[b, 1]:
             stamp[b, 0], stamp[b, 1] = epochs[b], steps[b]
-            out[count] = b
+            ids[count] = b
             count += 1
     return count
 
@@ -381,19 +396,21 @@ class C1Policy(_BatchedPolicy):
         self._ra = np.zeros(shape + (3,))
         self._active = np.zeros(shape, dtype=np.bool_)
         self.reference = np.zeros(shape + (5,))
-        # kernel_arguments: one tuple until the next allocation (with the base class's new arrays)
-        self._arguments = self._stamp, self._ids, self._garr, self._ra, self._active, self._action, self.reference
+        # arrays(): one bundle until the next allocation (with the base class's new arrays)
+        self._arrays = C1Arrays(
+            self._stamp, self._ids, self._garr, self._ra, self._active, self._action, self.reference
+        )
 
     def _forget(self, ids) -> None:
         self._active[ids] = False
 
-    def kernel_arguments(self, sim: FormationSim) -> tuple:
+    def arrays(self, sim: FormationSim) -> C1Arrays:
         """What :func:`_restamp` and :func:`_c1_kernel` take beside the simulator's arrays, for a
-        caller that runs C1 inside a compiled call of its own (``FormationCore.act_observe``):
-        ``(stamp, scratch ids, gains, R_a, active, action, reference)``. :meth:`latest` then gives
-        the actions. The same tuple until a reset for another shape of batch replaces the arrays."""
+        caller that runs C1 inside a compiled call of its own (``FormationCore.act_observe``), as
+        one :class:`C1Arrays`; :meth:`latest` then gives the actions. The same object until a reset
+        for another shape of batch replaces the arrays."""
         self._check_reset_for(sim)
-        return self._arguments
+        return self._arrays
 
     def latest(self) -> np.ndarray:
         """The actions computed last (a copy), without looking at the simulator's state."""
@@ -412,17 +429,7 @@ class C1Policy(_BatchedPolicy):
             self._stamp[b] = sim.epochs[b], sim.steps[b]
 
     def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:
-        pick(_c1_kernel, ids.size)(
-            ids,
-            sim.record.pose,
-            sim.record.robot,
-            sim.params,
-            self._garr,
-            self._ra,
-            self._active,
-            self._action,
-            self.reference,
-        )
+        pick(_c1_kernel, ids.size)(ids, sim.record.pose, sim.record.robot, sim.params, self._arrays)
 
 
 class C1EscapePolicy(C1Policy):

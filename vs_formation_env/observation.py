@@ -12,7 +12,7 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import prange
@@ -79,6 +79,15 @@ _FIXED_PARTS = (
 )
 
 
+class LayoutArgs(NamedTuple):
+    """An :class:`ObsLayout` as the observation kernel reads it."""
+
+    offsets: np.ndarray  #: start of each part of ``PART_NAMES`` (-1: absent), int64
+    k_obstacles: int
+    k_robots: int
+    gamma_cap: float
+
+
 @dataclass(frozen=True)
 class ObsLayout:
     """Where each quantity sits in a robot's observation vector.
@@ -118,6 +127,11 @@ class ObsLayout:
     def size(self) -> int:
         """Entries per robot."""
         return list(self.slices.values())[-1].stop
+
+    @functools.cached_property
+    def kernel_args(self) -> LayoutArgs:
+        """What the observation kernel needs of the layout, as one :class:`LayoutArgs`."""
+        return LayoutArgs(self.offsets, self.k_obstacles, self.k_robots, float(self.gamma_cap))
 
     @functools.cached_property
     def offsets(self) -> np.ndarray:
@@ -232,23 +246,24 @@ def _neighbour(o, at, c, s, ox, oy, r, R, gamma_cap):
 
 
 @jit
-def _own_terms(o, off, rec, team, params, ref, last_action, b, i, c, s, x, y, th):
+def _own_terms(o, off, record, params, reference, b, i, c, s, x, y, th):
     """The robot's own entries: formation and reference errors, velocities, last action, progress."""
+    robot, team, last_action = record.robot, record.team, record.action
     vmax, wmax = params[b, P_VMAX], params[b, P_WMAX]
     at = off[_FORM]
-    o[at] = _clip(rec[b, i, R_XI_X], POS_RANGE)
-    o[at + 1] = _clip(rec[b, i, R_XI_Y], POS_RANGE)
-    o[at + 2], o[at + 3] = math.sin(rec[b, i, R_XI_TH]), math.cos(rec[b, i, R_XI_TH])
+    o[at] = _clip(robot[b, i, R_XI_X], POS_RANGE)
+    o[at + 1] = _clip(robot[b, i, R_XI_Y], POS_RANGE)
+    o[at + 2], o[at + 3] = math.sin(robot[b, i, R_XI_TH]), math.cos(robot[b, i, R_XI_TH])
     at = off[_REF]
-    ex, ey = to_body(c, s, ref[b, i, REF_X] - x, ref[b, i, REF_Y] - y)
+    ex, ey = to_body(c, s, reference[b, i, REF_X] - x, reference[b, i, REF_Y] - y)
     o[at] = _clip(ex, POS_RANGE)
     o[at + 1] = _clip(ey, POS_RANGE)
-    eth = ref[b, i, REF_TH] - th
+    eth = reference[b, i, REF_TH] - th
     o[at + 2], o[at + 3] = math.sin(eth), math.cos(eth)
-    o[off[_VD]] = _clip(rec[b, i, R_VD], VEL_FACTOR * vmax)
-    o[off[_VD] + 1] = _clip(rec[b, i, R_WD], VEL_FACTOR * wmax)
-    o[off[_VR]] = _clip(ref[b, i, REF_V], VEL_FACTOR * vmax)
-    o[off[_VR] + 1] = _clip(ref[b, i, REF_W], VEL_FACTOR * wmax)
+    o[off[_VD]] = _clip(robot[b, i, R_VD], VEL_FACTOR * vmax)
+    o[off[_VD] + 1] = _clip(robot[b, i, R_WD], VEL_FACTOR * wmax)
+    o[off[_VR]] = _clip(reference[b, i, REF_V], VEL_FACTOR * vmax)
+    o[off[_VR] + 1] = _clip(reference[b, i, REF_W], VEL_FACTOR * wmax)
     o[off[_LAST]] = _clip(last_action[b, i, 0], vmax)
     o[off[_LAST] + 1] = _clip(last_action[b, i, 1], wmax)
     o[off[_PROG]] = min(max(team[b, T_S] / params[b, P_S_END], 0.0), 1.0)
@@ -256,9 +271,14 @@ def _own_terms(o, off, rec, team, params, ref, last_action, b, i, c, s, x, y, th
 
 
 @jit_parallel
-def _obs_kernel(
-    pose, rec, team, params, obst, nobst, keys, steps, ref, last_action, c1_action, off, k_obs, k_rob, gamma_cap, out
-):
+def _obs_kernel(record, state, reference, c1_action, layout, out):
+    """Every robot's observation of the state of ``record`` (a
+    :class:`~vs_formation_env.record.RecordArrays`) into ``out``, with the simulator's obstacle
+    table, noise keys and parameters from ``state`` (a :class:`~vs_formation_env.sim.SimArrays`),
+    C1's ``reference`` and ``c1_action``, at the places of ``layout`` (:class:`LayoutArgs`)."""
+    pose, rec, steps = record.pose, record.robot, record.steps
+    params, obst, nobst, keys = state.params, state.obst, state.nobst, state.keys
+    off, k_obs, k_rob, gamma_cap = layout.offsets, layout.k_obstacles, layout.k_robots, layout.gamma_cap
     B, n = pose.shape[0], pose.shape[1]
     for b in prange(B):
         infl = params[b, P_INFLATE]
@@ -268,7 +288,7 @@ def _obs_kernel(
             o = out[b, i]
             x, y, th = pose[b, i, X], pose[b, i, Y], pose[b, i, TH]
             c, s = math.cos(th), math.sin(th)
-            _own_terms(o, off, rec, team, params, ref, last_action, b, i, c, s, x, y, th)
+            _own_terms(o, off, record, params, reference, b, i, c, s, x, y, th)
             # K nearest obstacles, then K nearest other robots, by centre distance; what is out of
             # the sensing range is an empty slot, what is in it is seen with the env's noise
             at, m, d2 = off[_OBST], -1, -1.0
@@ -341,23 +361,5 @@ def build_observations(
     :param c1_action: ``(B, N, 2)`` the scripted action (read only with ``include_c1_action``).
     """
     out = np.empty((sim.n_envs, sim.n_robots, layout.size), dtype=np.float32)
-    obst, nobst = sim.obstacle_table
-    pick(_obs_kernel, sim.n_envs)(
-        record.pose,
-        record.robot,
-        record.team,
-        sim.params,
-        obst,
-        nobst,
-        sim.noise_keys,
-        record.steps,
-        reference,
-        record.action,
-        c1_action,
-        layout.offsets,
-        layout.k_obstacles,
-        layout.k_robots,
-        layout.gamma_cap,
-        out,
-    )
+    pick(_obs_kernel, sim.n_envs)(record.arrays(), sim.arrays(), reference, c1_action, layout.kernel_args, out)
     return out

@@ -21,6 +21,8 @@ Symbols and equation numbers are those of ``docs/model.md``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 # fmt: off  (the column tables are laid out by hand, one comment per group)
@@ -93,6 +95,19 @@ N_REF_COLS = 5
 # fmt: on
 
 
+class RecordArrays(NamedTuple):
+    """The arrays of one :class:`StepRecord`, as one bundle for the kernels (the step kernel fills
+    one; the controllers, the reward, the clock and the observation read one). Fields as there."""
+
+    robot: np.ndarray
+    team: np.ndarray
+    collided: np.ndarray
+    pose: np.ndarray
+    action: np.ndarray
+    t: np.ndarray
+    steps: np.ndarray
+
+
 class StepRecord:
     """The quantities of one batched state, computed once (read-only arrays).
 
@@ -117,10 +132,10 @@ class StepRecord:
             arr.setflags(write=False)
 
     @staticmethod
-    def empty(n_envs: int, n_robots: int) -> tuple:
-        """Uninitialised arrays for a record of B envs and N robots, in constructor order."""
+    def empty(n_envs: int, n_robots: int) -> RecordArrays:
+        """Uninitialised arrays for a record of B envs and N robots."""
         B, N = n_envs, n_robots
-        return (
+        return RecordArrays(
             np.empty((B, N, N_ROBOT_COLS)),
             np.empty((B, N_TEAM_COLS)),
             np.empty((B, N), dtype=np.bool_),
@@ -130,9 +145,9 @@ class StepRecord:
             np.empty(B, dtype=np.int64),
         )
 
-    def arrays(self) -> tuple:
-        """The record's arrays, in constructor order."""
-        return self.robot, self.team, self.collided, self.pose, self.action, self.t, self.steps
+    def arrays(self) -> RecordArrays:
+        """The record's arrays (read-only) as one bundle."""
+        return RecordArrays(self.robot, self.team, self.collided, self.pose, self.action, self.t, self.steps)
 
     # per robot ------------------------------------------------------------------------
     @property

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .clock import EpisodeClock
 from .metrics import EpisodeMetrics
 from .sim import FormationSim
-from .task import EpisodeClock
 
 
 @dataclass

@@ -19,6 +19,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import prange
@@ -113,6 +114,7 @@ from .record import (
     T_X0,
     T_Y0,
     TH,
+    RecordArrays,
     StepRecord,
     X,
     Y,
@@ -154,7 +156,7 @@ def _sensed_push(sx, sy, r, R):
 
 
 @jit
-def _sensed_gradient(b, step, pose, obst, nobst, key, p, rec):
+def _sensed_gradient(b, step, pose, obst, nobst, keys, p, robot):
     """C1's view with ``c1_sensing = "sensed"``: ``R_GX, R_GY, R_ETA`` recomputed from the sensed
     positions (in range, plus the env's noise), the same ones the observation shows."""
     n = pose.shape[1]
@@ -168,7 +170,7 @@ def _sensed_gradient(b, step, pose, obst, nobst, key, p, rec):
             R_eff = obst[b, m, O_BIG_R] + infl
             rx, ry = obst[b, m, O_X] - xi, obst[b, m, O_Y] - yi
             seen, sx, sy = sense(
-                key[b], step, i, m, STREAM_SENSE_OBSTACLE, sigma, rng, rx, ry, obst[b, m, O_R], R_eff + reach
+                keys[b], step, i, m, STREAM_SENSE_OBSTACLE, sigma, rng, rx, ry, obst[b, m, O_R], R_eff + reach
             )
             if seen:
                 gx, gy, inside = _sensed_push(sx, sy, obst[b, m, O_R] + infl, R_eff)
@@ -179,30 +181,30 @@ def _sensed_gradient(b, step, pose, obst, nobst, key, p, rec):
             if j == i:
                 continue
             rx, ry = pose[b, j, X] - xi, pose[b, j, Y] - yi
-            seen, sx, sy = sense(key[b], step, i, j, STREAM_SENSE_ROBOT, sigma, rng, rx, ry, p[P_ROBOT_R], rR + reach)
+            seen, sx, sy = sense(keys[b], step, i, j, STREAM_SENSE_ROBOT, sigma, rng, rx, ry, p[P_ROBOT_R], rR + reach)
             if seen:
                 gx, gy, inside = _sensed_push(sx, sy, rr, rR)
                 gx_sum += gx
                 gy_sum += gy
                 eta = 1.0 if inside else eta
-        rec[b, i, R_GX], rec[b, i, R_GY], rec[b, i, R_ETA] = gx_sum, gy_sum, eta
+        robot[b, i, R_GX], robot[b, i, R_GY], robot[b, i, R_ETA] = gx_sum, gy_sum, eta
 
 
 @jit
-def _clear_robot_terms(b, n, rec):
+def _clear_robot_terms(b, n, robot):
     """Zero the per-robot accumulators of env ``b`` before the pair and obstacle sums."""
     for i in range(n):
-        rec[b, i, R_GAMMA_ROB] = 0.0
-        rec[b, i, R_GX] = 0.0
-        rec[b, i, R_GY] = 0.0
-        rec[b, i, R_CLEAR_ROB] = np.inf
-        rec[b, i, R_CLEAR_ROB_BODY] = np.inf
-        rec[b, i, R_COLLIDED] = 0.0
-        rec[b, i, R_ETA] = 0.0
+        robot[b, i, R_GAMMA_ROB] = 0.0
+        robot[b, i, R_GX] = 0.0
+        robot[b, i, R_GY] = 0.0
+        robot[b, i, R_CLEAR_ROB] = np.inf
+        robot[b, i, R_CLEAR_ROB_BODY] = np.inf
+        robot[b, i, R_COLLIDED] = 0.0
+        robot[b, i, R_ETA] = 0.0
 
 
 @jit
-def _robot_pair_terms(b, pose, p, rec):
+def _robot_pair_terms(b, pose, p, robot):
     """The robots as round obstacles for each other (radii ``robot_r``, ``robot_R``), each pair once:
     Gamma and its gradient (eqs. 5-7), eta (eq. 11), clearances and collisions."""
     n = pose.shape[1]
@@ -214,23 +216,23 @@ def _robot_pair_terms(b, pose, p, rec):
             dx, dy = xi - pose[b, j, X], yi - pose[b, j, Y]
             g, gx, gy = gamma_term(dx, dy, rr, rR)
             d = math.sqrt(dx * dx + dy * dy)
-            rec[b, i, R_GAMMA_ROB] += g
-            rec[b, j, R_GAMMA_ROB] += g
-            rec[b, i, R_GX] += gx
-            rec[b, i, R_GY] += gy
-            rec[b, j, R_GX] -= gx
-            rec[b, j, R_GY] -= gy
+            robot[b, i, R_GAMMA_ROB] += g
+            robot[b, j, R_GAMMA_ROB] += g
+            robot[b, i, R_GX] += gx
+            robot[b, i, R_GY] += gy
+            robot[b, j, R_GX] -= gx
+            robot[b, j, R_GY] -= gy
             for k in (i, j):
-                rec[b, k, R_CLEAR_ROB] = min(rec[b, k, R_CLEAR_ROB], d - p[P_ROBOT_R])
-                rec[b, k, R_CLEAR_ROB_BODY] = min(rec[b, k, R_CLEAR_ROB_BODY], d - 2.0 * body)
+                robot[b, k, R_CLEAR_ROB] = min(robot[b, k, R_CLEAR_ROB], d - p[P_ROBOT_R])
+                robot[b, k, R_CLEAR_ROB_BODY] = min(robot[b, k, R_CLEAR_ROB_BODY], d - 2.0 * body)
                 if d <= rR:
-                    rec[b, k, R_ETA] = 1.0
+                    robot[b, k, R_ETA] = 1.0
                 if in_singular_region(dx * dx + dy * dy, rr):
-                    rec[b, k, R_COLLIDED] = 1.0
+                    robot[b, k, R_COLLIDED] = 1.0
 
 
 @jit
-def _obstacle_terms(b, i, pose, obst, nobst, p, rec):
+def _obstacle_terms(b, i, pose, obst, nobst, p, robot):
     """Robot ``i`` against env ``b``'s obstacles: adds their gradient (eq. 7) to ``R_GX, R_GY``,
     sets eta (eq. 11), clearances and collisions; returns their summed Gamma (eq. 5)."""
     infl, body = p[P_INFLATE], p[P_BODY]
@@ -242,22 +244,22 @@ def _obstacle_terms(b, i, pose, obst, nobst, p, rec):
         r_eff, R_eff = obst[b, m, O_R] + infl, obst[b, m, O_BIG_R] + infl
         g, gx, gy = gamma_term(dx, dy, r_eff, R_eff)
         g_obs += g
-        rec[b, i, R_GX] += gx
-        rec[b, i, R_GY] += gy
+        robot[b, i, R_GX] += gx
+        robot[b, i, R_GY] += gy
         d = math.sqrt(dx * dx + dy * dy)
         c_obs = min(c_obs, d - obst[b, m, O_R])
         if d <= R_eff:
-            rec[b, i, R_ETA] = 1.0
+            robot[b, i, R_ETA] = 1.0
         if in_singular_region(dx * dx + dy * dy, r_eff):
-            rec[b, i, R_COLLIDED] = 1.0
-    rec[b, i, R_GAMMA_OBS] = g_obs
-    rec[b, i, R_CLEAR_OBS] = c_obs
-    rec[b, i, R_CLEAR_OBS_BODY] = c_obs - body
+            robot[b, i, R_COLLIDED] = 1.0
+    robot[b, i, R_GAMMA_OBS] = g_obs
+    robot[b, i, R_CLEAR_OBS] = c_obs
+    robot[b, i, R_CLEAR_OBS_BODY] = c_obs - body
     return g_obs
 
 
 @jit
-def _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, rec):
+def _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, robot):
     """Robot ``i``'s place-holder at ``s' = 1`` (eqs. 3-4), its formation error (eq. 15) and its
     tracking term of F_obj (eq. 39); returns ``(V_i, e_i)``, its terms of ``V`` (eq. 14) and F_obj."""
     xi, yi, thi = pose[b, i, X], pose[b, i, Y], pose[b, i, TH]
@@ -269,42 +271,44 @@ def _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, 
     xi_th = wrap_angle(thd - thi)
     half = math.sin(0.5 * xi_th)
     e_i = ex * ex + ey * ey + half * half
-    rec[b, i, R_XD], rec[b, i, R_YD], rec[b, i, R_THD] = xd, yd, thd
-    rec[b, i, R_VD], rec[b, i, R_WD] = vd1, wd1
-    rec[b, i, R_XI_X], rec[b, i, R_XI_Y], rec[b, i, R_XI_TH] = xi_x, xi_y, xi_th
-    rec[b, i, R_E] = e_i
+    robot[b, i, R_XD], robot[b, i, R_YD], robot[b, i, R_THD] = xd, yd, thd
+    robot[b, i, R_VD], robot[b, i, R_WD] = vd1, wd1
+    robot[b, i, R_XI_X], robot[b, i, R_XI_Y], robot[b, i, R_XI_TH] = xi_x, xi_y, xi_th
+    robot[b, i, R_E] = e_i
     return formation_error_term(xi_x, xi_y, xi_th), e_i
 
 
 @jit
-def _evaluate_env(b, t, step, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team):
-    """Fill ``rec[b]`` and ``team[b]`` for the state of env ``b`` at time ``t``, control step ``step``.
+def _evaluate_env(b, t, step, state, record):
+    """Fill ``record.robot[b]`` and ``record.team[b]`` for the state of env ``b`` of ``state`` (a
+    :class:`SimArrays`) at time ``t``, control step ``step``.
 
     A failed robot (``t >= fail_t[b, i]``) keeps its place-holder, and stays an obstacle for the
     others, but its own terms leave V (eq. 14), F and F_obj (eq. 39)."""
-    p = params[b]
-    s = s_arr[b]
+    pose, obst, nobst, robot, team = state.pose, state.obst, state.nobst, record.robot, record.team
+    p = state.params[b]
+    s = state.s[b]
     if p[P_MOVING] != 0.0:
-        _move_obstacles(b, t, motion, obst, nobst)
-    x0, y0, xs, ys, xss, yss, xsss, ysss = path_eval(tab[b], nseg[b], s)
+        _move_obstacles(b, t, state.motion, obst, nobst)
+    x0, y0, xs, ys, xss, yss, xsss, ysss = path_eval(state.tab[b], state.nseg[b], s)
     th0, th0_s, th0_ss = centre_frame(xs, ys, xss, yss, xsss, ysss)
     n = pose.shape[1]
-    _clear_robot_terms(b, n, rec)
-    _robot_pair_terms(b, pose, p, rec)
+    _clear_robot_terms(b, n, robot)
+    _robot_pair_terms(b, pose, p, robot)
     V = 0.0
     F = 0.0
     sum_e = 0.0
     for i in range(n):
-        g_obs = _obstacle_terms(b, i, pose, obst, nobst, p, rec)
-        v_i, e_i = _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, rec)
-        failed = _has_failed(p, fail_t, b, i, t)
-        rec[b, i, R_FAILED] = 1.0 if failed else 0.0
+        g_obs = _obstacle_terms(b, i, pose, obst, nobst, p, robot)
+        v_i, e_i = _formation_terms(b, i, pose, state.offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, robot)
+        failed = _has_failed(p, state.fail_t, b, i, t)
+        robot[b, i, R_FAILED] = 1.0 if failed else 0.0
         if not failed:
-            F += g_obs + rec[b, i, R_GAMMA_ROB]
+            F += g_obs + robot[b, i, R_GAMMA_ROB]
             V += v_i
             sum_e += e_i
     if p[P_C1_SENSED] != 0.0:
-        _sensed_gradient(b, step, pose, obst, nobst, key, p, rec)
+        _sensed_gradient(b, step, pose, obst, nobst, state.keys, p, robot)
     at_end = s >= p[P_S_END]
     team[b, T_AT_END] = 1.0 if at_end else 0.0
     if at_end:
@@ -312,26 +316,24 @@ def _evaluate_env(b, t, step, pose, s_arr, tab, nseg, offsets, obst, nobst, moti
     else:
         sdot = path_rate(int(p[P_LAW]), V, F, p[P_ALPHA], p[P_K], p[P_NORMALISED] != 0.0)
     for i in range(n):  # the place-holders' velocities, now that s' is known (eq. 4)
-        rec[b, i, R_VD] *= sdot
-        rec[b, i, R_WD] *= sdot
+        robot[b, i, R_VD] *= sdot
+        robot[b, i, R_WD] *= sdot
     team[b, T_S], team[b, T_SDOT], team[b, T_V], team[b, T_F], team[b, T_FOBJ] = s, sdot, V, F, F + sum_e
     team[b, T_X0], team[b, T_Y0], team[b, T_TH0] = x0, y0, th0
     team[b, T_VX0], team[b, T_VY0], team[b, T_W0] = xs * sdot, ys * sdot, th0_s * sdot
 
 
 @jit_parallel
-def _evaluate_kernel(
-    ids, t_arr, steps, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team
-):
+def _evaluate_kernel(ids, state, record):
+    """:func:`_evaluate_env` for the envs ``ids`` at their present time and step."""
+    t, steps = state.t, state.steps  # locals before the loop (see _step_kernel)
     for q in prange(ids.shape[0]):
         b = ids[q]
-        _evaluate_env(
-            b, t_arr[b], steps[b], pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team
-        )
+        _evaluate_env(b, t[b], steps[b], state, record)
 
 
 @jit
-def _actuate(b, t, step, p, fail_t, key, queue, applied):
+def _actuate(b, t, step, p, fail_t, keys, queue, applied):
     """What env ``b``'s robots apply of the commands in ``applied`` at control step ``step`` (from
     0), in place: the command of ``actuation_delay`` steps ago (none before the first: standing
     still), times ``1 + sigma_mul eps``, plus ``sigma_add`` times the limits times ``eps``, clipped
@@ -345,10 +347,10 @@ def _actuate(b, t, step, p, fail_t, key, queue, applied):
             back = (step + 1) % (k + 1)
             v, w = queue[b, back, i, 0], queue[b, back, i, 1]
         if p[P_ACT_MUL] != 0.0:
-            e1, e2 = stream_pair(key[b], step, i, STREAM_ACT_MUL, 0)
+            e1, e2 = stream_pair(keys[b], step, i, STREAM_ACT_MUL, 0)
             v, w = v * (1.0 + p[P_ACT_MUL] * e1), w * (1.0 + p[P_ACT_MUL] * e2)
         if p[P_ACT_ADD] != 0.0:
-            e1, e2 = stream_pair(key[b], step, i, STREAM_ACT_ADD, 0)
+            e1, e2 = stream_pair(keys[b], step, i, STREAM_ACT_ADD, 0)
             v, w = v + p[P_ACT_ADD] * vmax * e1, w + p[P_ACT_ADD] * wmax * e2
         if _has_failed(p, fail_t, b, i, t):
             v, w = 0.0, 0.0
@@ -356,33 +358,21 @@ def _actuate(b, t, step, p, fail_t, key, queue, applied):
 
 
 @jit_parallel
-def _step_kernel(
-    pose,
-    s_arr,
-    t_arr,
-    steps,
-    tab,
-    nseg,
-    offsets,
-    obst,
-    nobst,
-    motion,
-    fail_t,
-    key,
-    params,
-    queue,
-    applied,
-    active,
-    action,
-    old_team,
-    rec,
-    team,
-    collided,
-    out_pose,
-    out_action,
-    out_t,
-    out_steps,
-):
+def _step_kernel(state, active, action, old_team, record):
+    """One control period ``dt`` of every env of ``active``: saturate and actuate the commands
+    ``action`` (their applied values go to ``state.last_action``), ``substeps`` exact arcs with the
+    law for ``s'`` re-evaluated and collisions checked at each, and the new state's record.
+
+    :param state: the simulator's :class:`SimArrays`, updated in place.
+    :param old_team: the team rows of the record before the step (its ``s'`` drives the first arc).
+    :param record: the :class:`~vs_formation_env.record.RecordArrays` of the next record, filled
+        for the envs of ``active`` (the caller copies the others' rows)."""
+    # every field as a local before the loop: numba's parfor loses a write made through a named
+    # tuple's attribute inside a prange body (record.t[b] = ...), one made through a local keeps it
+    pose, s_arr, t_arr, steps, applied = state.pose, state.s, state.t, state.steps, state.last_action
+    params, fail_t, keys, queue = state.params, state.fail_t, state.keys, state.queue
+    robot, team, collided = record.robot, record.team, record.collided
+    out_pose, out_action, out_t, out_steps = record.pose, record.action, record.t, record.steps
     B, n = pose.shape[0], pose.shape[1]
     for b in prange(B):
         if not active[b]:  # held still: its state is untouched and its record rows are copied by the caller
@@ -398,31 +388,14 @@ def _step_kernel(
             applied[b, i, 1] = w
             collided[b, i] = False
         if p[P_DELAY] != 0.0 or p[P_ACT_MUL] != 0.0 or p[P_ACT_ADD] != 0.0 or p[P_FAILURES] != 0.0:
-            _actuate(b, t0, steps[b], p, fail_t, key, queue, applied)
+            _actuate(b, t0, steps[b], p, fail_t, keys, queue, applied)
         sdot = old_team[b, T_SDOT]
         for sub in range(nsub):
             if sub > 0:
-                _evaluate_env(
-                    b,
-                    t0 + sub * h,
-                    step,
-                    pose,
-                    s_arr,
-                    tab,
-                    nseg,
-                    offsets,
-                    obst,
-                    nobst,
-                    motion,
-                    fail_t,
-                    key,
-                    params,
-                    rec,
-                    team,
-                )
+                _evaluate_env(b, t0 + sub * h, step, state, record)
                 sdot = team[b, T_SDOT]
                 for i in range(n):
-                    collided[b, i] = collided[b, i] or rec[b, i, R_COLLIDED] != 0.0
+                    collided[b, i] = collided[b, i] or robot[b, i, R_COLLIDED] != 0.0
             for i in range(n):
                 x, y, th = arc_step(pose[b, i, X], pose[b, i, Y], pose[b, i, TH], applied[b, i, 0], applied[b, i, 1], h)
                 pose[b, i, X], pose[b, i, Y], pose[b, i, TH] = x, y, th
@@ -430,14 +403,12 @@ def _step_kernel(
             if s_new >= p[P_S_END] - S_END_TOL * p[P_S_END]:  # absorb the round-off of summing h
                 s_new = p[P_S_END]
             s_arr[b] = max(s_new, 0.0)
-        _evaluate_env(
-            b, t0 + p[P_DT], step, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, key, params, rec, team
-        )
+        _evaluate_env(b, t0 + p[P_DT], step, state, record)
         t_arr[b] += p[P_DT]
         steps[b] += 1
         out_t[b], out_steps[b] = t_arr[b], steps[b]
         for i in range(n):
-            collided[b, i] = collided[b, i] or rec[b, i, R_COLLIDED] != 0.0
+            collided[b, i] = collided[b, i] or robot[b, i, R_COLLIDED] != 0.0
             for c in range(3):
                 out_pose[b, i, c] = pose[b, i, c]
             out_action[b, i, 0], out_action[b, i, 1] = applied[b, i, 0], applied[b, i, 1]
@@ -494,6 +465,30 @@ def _holders(rec: StepRecord) -> tuple:
 
 
 ScenarioSource = Scenario | Sequence[Scenario] | Callable[[np.random.Generator], Scenario]
+
+
+class SimArrays(NamedTuple):
+    """The simulator's batched arrays, as one bundle for the kernels: the state the step updates in
+    place (``pose``, ``s``, ``t``, ``steps``, the delay ``queue``, the applied ``last_action``) and
+    the per-env tables every kernel reads. :meth:`FormationSim.arrays` hands out one, the same
+    object until a reset replaces an array (a scenario with more path segments, obstacles or delay
+    than the tables hold)."""
+
+    pose: np.ndarray  #: (B, N, 3) robot poses ``X, Y, TH``
+    s: np.ndarray  #: (B,) the path parameter s
+    t: np.ndarray  #: (B,) time, s
+    steps: np.ndarray  #: (B,) int64 control steps since the reset
+    tab: np.ndarray  #: (B, S_max, ROW) path segment table (``paths.py``)
+    nseg: np.ndarray  #: (B,) int64 path segments in use
+    offsets: np.ndarray  #: (B, N, 2) formation offsets (eq. 3)
+    obst: np.ndarray  #: (B, M_max, N_OBSTACLE_COLS) obstacles at t, columns ``O_*``
+    nobst: np.ndarray  #: (B,) int64 obstacles in use
+    motion: np.ndarray  #: (B, M_max, N_MOTION_COLS) obstacle motion, columns ``M_*``
+    fail_t: np.ndarray  #: (B, N) failure time of each robot, s (inf: never)
+    keys: np.ndarray  #: (B,) uint64 noise keys
+    params: np.ndarray  #: (B, N_PARAMS) per-env numbers, columns ``P_*``
+    queue: np.ndarray  #: (B, delay + 1, N, 2) the delayed commands
+    last_action: np.ndarray  #: (B, N, 2) the applied (saturated, actuated) commands of the last step
 
 
 @dataclass(frozen=True, eq=False)
@@ -590,7 +585,7 @@ class FormationSim:
     The state arrays (:attr:`pose`, :attr:`s`, :attr:`t`, :attr:`steps`, :attr:`epochs`,
     :attr:`last_action`, :attr:`params`) are the simulator's own: read them, and change them only
     through its methods (the kernels keep references to them between steps, see
-    :meth:`state_arguments`).
+    :meth:`arrays`).
     Seeding: ``reset(seed=k)`` gives env ``b`` the generator
     ``np.random.default_rng(k + b)``, ``reset(seed=[k0, k1, ...])`` one seed per
     env; without a seed the generators go on.
@@ -642,7 +637,7 @@ class FormationSim:
         self._spare: StepRecord | None = None
         # the step mask when no env is held; writable, so the kernel has one signature for every mask
         self._everyone = np.ones(B, dtype=np.bool_)
-        self._remember_state_arguments()
+        self._remember_arrays()
         probe = StepRecord(*self._fresh_buffers())  # held by one local name, as in _buffers
         self._unheld = _holders(probe)  # reference counts of a record nobody else holds
 
@@ -671,7 +666,7 @@ class FormationSim:
         if sc.actuation_delay + 1 > self._queue.shape[1]:
             grow = np.zeros((self.n_envs, sc.actuation_delay + 1 - self._queue.shape[1], self.n_robots, 2))
             self._queue = np.concatenate([self._queue, grow], 1)
-        self._remember_state_arguments()  # the arrays above may be new
+        self._remember_arrays()  # the arrays above may be new
         self._tab[b, :nseg] = sc.path.table
         self._nseg[b] = nseg
         self._obst[b] = 0.0
@@ -807,11 +802,12 @@ class FormationSim:
         else:
             rec, team, collided = self.record.robot.copy(), self.record.team.copy(), self.record.collided.copy()
         idx = np.asarray(ids, dtype=np.int64)
-        pick(_evaluate_kernel, len(idx))(idx, self.t, self.steps, self.pose, self.s, *self._tables(), rec, team)
-        collided[idx] = rec[idx, :, R_COLLIDED] != 0.0
-        self.record = StepRecord(
+        out = RecordArrays(
             rec, team, collided, self.pose.copy(), self.last_action.copy(), self.t.copy(), self.steps.copy()
         )
+        pick(_evaluate_kernel, len(idx))(idx, self._arrays, out)
+        collided[idx] = rec[idx, :, R_COLLIDED] != 0.0
+        self.record = StepRecord(*out)
         return self.record
 
     def step(self, actions, active=None, *, checked: bool = False) -> StepRecord:
@@ -828,7 +824,7 @@ class FormationSim:
         """
         mask, a, old_team, out = self.step_inputs(actions, active, checked=checked)
         previous = self.record
-        pick(_step_kernel, self.n_envs)(*self._state_arguments, mask, a, old_team, *out)
+        pick(_step_kernel, self.n_envs)(self._arrays, mask, a, old_team, out)
         if mask is not self._everyone and not mask.all():
             still = ~mask
             for new, old in zip(out, previous.arrays(), strict=True):
@@ -836,8 +832,8 @@ class FormationSim:
         return self.commit(out)
 
     def step_inputs(self, actions, active=None, *, checked: bool = False) -> tuple:
-        """What the step kernel takes after :meth:`state_arguments`: ``(mask, actions, the record's
-        team rows, the arrays of the next record)``, for :meth:`step` under ``actions`` and
+        """What the step kernel takes after :meth:`arrays`: ``(mask, actions, the record's team
+        rows, the RecordArrays of the next record)``, for :meth:`step` under ``actions`` and
         ``active`` (validated as there), and for a caller that runs the kernel inside a compiled
         call of its own (``FormationCore.act_observe``) and then :meth:`commit` s the record.
 
@@ -856,27 +852,19 @@ class FormationSim:
                 )
         return mask, np.ascontiguousarray(a), self.record.team, self._buffers()
 
-    def state_arguments(self) -> tuple:
-        """The arrays the step kernel reads and updates in place, in its argument order: pose,
-        ``s``, ``t``, steps, the tables (see :meth:`_tables`), the delay queue and the applied
-        actions. The same tuple from one reset to the next (a reset may replace the tables, for a
-        scenario with more path segments, obstacles or delay than they hold), so a caller may keep
-        what it builds on it for as long as it gets the same tuple back."""
-        return self._state_arguments
+    def arrays(self) -> SimArrays:
+        """The arrays the kernels read and the step updates in place, as one :class:`SimArrays`.
+        The same object from one reset to the next (a reset may replace the tables, for a scenario
+        with more path segments, obstacles or delay than they hold), so a caller may keep what it
+        builds on it for as long as it gets the same object back."""
+        return self._arrays
 
-    def _remember_state_arguments(self) -> None:
-        self._state_arguments = (self.pose, self.s, self.t, self.steps, *self._tables(), self._queue, self.last_action)
-
-    def commit(self, out: tuple) -> StepRecord:
-        """Make the arrays ``out`` (from :meth:`step_inputs`, filled by the step kernel) the record."""
-        self.record = StepRecord(*out)
-        return self.record
-
-    def _tables(self) -> tuple:
-        """The per-env tables every kernel reads, in their argument order: path segments and their
-        count, formation offsets, obstacles and their count, obstacle motion, failure times, noise
-        keys, parameters."""
-        return (
+    def _remember_arrays(self) -> None:
+        self._arrays = SimArrays(
+            self.pose,
+            self.s,
+            self.t,
+            self.steps,
             self._tab,
             self._nseg,
             self._offsets,
@@ -886,7 +874,14 @@ class FormationSim:
             self._fail_t,
             self._keys,
             self.params,
+            self._queue,
+            self.last_action,
         )
+
+    def commit(self, out: RecordArrays) -> StepRecord:
+        """Make the arrays ``out`` (from :meth:`step_inputs`, filled by the step kernel) the record."""
+        self.record = StepRecord(*out)
+        return self.record
 
     def _buffers(self):
         """Arrays for the next record: the spare record's, if nobody else holds it or its arrays.

@@ -1,0 +1,78 @@
+"""When an episode ends: :class:`EpisodeClock`, one definition for the rollout loop and every face."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from ._jit import jit
+from .record import T_AT_END, StepRecord
+
+if TYPE_CHECKING:
+    from .sim import FormationSim
+
+
+class ClockArrays(NamedTuple):
+    """An :class:`EpisodeClock`'s arrays, as one bundle for the kernels."""
+
+    reached_at: np.ndarray  #: (B,) the time s first reached the path's end (inf: not yet)
+    settle: np.ndarray  #: (B,) how long after that an episode is truncated, s
+    step_limit: np.ndarray  #: (B,) int64 the step at which it is truncated at the latest
+    terminate_on_collision: bool  #: a collision ends the episode
+
+
+class EpisodeClock:
+    """When each env's episode ends: one definition for the rollout loop and every env face.
+
+    Termination: a collision during the step (when ``terminate_on_collision``).
+    Truncation: ``settle_time`` after ``s`` first reached the path's end, or at
+    the step limit: ``max_steps``, or else the scenario's time limit over ``dt``.
+    """
+
+    def __init__(self, sim: FormationSim, terminate_on_collision: bool = True, max_steps: int | None = None):
+        self.sim, self.terminate_on_collision, self.max_steps = sim, terminate_on_collision, max_steps
+        B = sim.n_envs
+        self.reached_at = np.full(B, np.inf)  # time s first reached the path end
+        self.step_limit = np.zeros(B, dtype=np.int64)
+        self.settle = np.zeros(B)
+        self.arrays = ClockArrays(self.reached_at, self.settle, self.step_limit, bool(terminate_on_collision))
+
+    def reset(self, rec: StepRecord, env_ids=None) -> None:
+        """Start the clock of the given envs (default: all) at the reset state ``rec``."""
+        ids = np.arange(self.sim.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        for b in ids:
+            self.step_limit[b] = self.step_limit_for(self.sim.scenarios[b])
+            self.settle[b] = self.sim.scenarios[b].settle_time
+        self.reached_at[ids] = np.where(rec.at_end[ids], 0.0, np.inf)
+
+    def step_limit_for(self, sc) -> int:
+        """The step at which an episode of scenario ``sc`` is truncated at the latest."""
+        if self.max_steps is not None:
+            return self.max_steps
+        return int(np.ceil(sc.episode_time_limit / sc.dt - 1e-9))
+
+    def update(self, rec: StepRecord) -> tuple[np.ndarray, np.ndarray]:
+        """``(terminated, truncated)``, each ``(B,)``, after a step whose record is ``rec``."""
+        terminated = np.empty(self.sim.n_envs, dtype=np.bool_)
+        truncated = np.empty(self.sim.n_envs, dtype=np.bool_)
+        _clock_kernel(rec.arrays(), self.arrays, terminated, truncated)
+        return terminated, truncated
+
+
+@jit
+def _clock_kernel(record, clock, terminated, truncated):
+    """``terminated``, ``truncated`` of every env after the step whose record is ``record`` (a
+    ``RecordArrays``); ``clock.reached_at`` is set at the first step that reaches the path's end."""
+    t, steps, team, collided = record.t, record.steps, record.team, record.collided
+    reached_at = clock.reached_at
+    for b in range(t.shape[0]):
+        if team[b, T_AT_END] != 0.0 and reached_at[b] == np.inf:
+            reached_at[b] = t[b]
+        hit = False
+        if clock.terminate_on_collision:
+            for i in range(collided.shape[1]):
+                hit = hit or collided[b, i]
+        terminated[b] = hit
+        settled = t[b] - reached_at[b] >= clock.settle[b] - 1e-9  # reached_at is inf before the end
+        truncated[b] = (settled or steps[b] >= clock.step_limit[b]) and not hit
