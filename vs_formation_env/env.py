@@ -10,28 +10,16 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from .config import Scenario, all_finite, check_choice
-from .render import DrawsFrames
-from .scenarios import get_scenario_source
-from .task import (
-    EnvOptions,
-    FormationCore,
-    Snapshot,
-    check_snapshot,
-    fit_of,
-    info_values,
-    split_overrides,
-)
+from .config import Scenario, all_finite
+from .faces import RESET_OPTIONS as RESET_OPTIONS  # reset()'s keys, named here as before
+from .faces import SingleEnvFace
+from .task import info_values
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
 STATE_POS_RANGE = 1000.0
-#: Keys of ``reset(options=...)``: ``poses``, an ``(N, 3)`` array of start poses (x, y, theta);
-#: ``snapshot``, a :meth:`FormationParallelEnv.snapshot` to start from (its scenario, poses, path
-#: parameter, clock and C1's memory; the episode goes on from there).
-RESET_OPTIONS = ("poses", "snapshot")
 
 
-class FormationParallelEnv(DrawsFrames, ParallelEnv):
+class FormationParallelEnv(SingleEnvFace, ParallelEnv):
     """Virtual-structure formation control among round obstacles (Chen et al. 2020).
 
     ## Description
@@ -103,33 +91,18 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
     def __init__(
         self, scenario="paper_set1", render_mode: str | None = None, max_cycles: int | None = None, **overrides
     ):
-        if max_cycles is not None:  # pettingzoo.make's name for max_steps
-            overrides.setdefault("max_steps", max_cycles)
-        scenario_kw, option_kw = split_overrides(overrides)
-        if render_mode is not None:
-            check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
-        self.options = EnvOptions(**option_kw)
-        self._source = get_scenario_source(scenario, **scenario_kw)
-        self.render_mode = render_mode
-        self.core = FormationCore(self._source, 1, self.options)
-        sc = self.core.sim.scenarios[0]
+        parts = self._build(scenario, render_mode, overrides, max_steps=max_cycles)  # pettingzoo.make's max_cycles
+        sc = parts.scenario
         self.possible_agents = [f"robot_{i}" for i in range(sc.n_robots)]
         self.agents: list[str] = []
         self._live: frozenset[str] = frozenset()
-        self._fit = fit_of(sc)  # what a snapshot's scenario must share with this env's spaces
-        lo, hi = self.options.layout.bounds(sc.v_max, sc.w_max)
-        self._obs_space = spaces.Box(lo, hi, dtype=np.float32)
-        if self.options.action_mode == "residual":
-            self._act_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        else:
-            lim = np.array([sc.v_max, sc.w_max], dtype=np.float32)
-            self._act_space = spaces.Box(-lim, lim, dtype=np.float32)
+        self._obs_space = parts.observation_space()
+        self._act_space = parts.env_action_space()
         per = np.array([STATE_POS_RANGE, STATE_POS_RANGE, np.pi], dtype=np.float32)
         n = len(self.possible_agents)
         self._state_space = spaces.Box(
             np.append(-np.tile(per, n), np.float32(0.0)), np.append(np.tile(per, n), np.float32(1.0)), dtype=np.float32
         )
-        self._done = True
 
     @property
     def scenario(self) -> Scenario:
@@ -144,39 +117,9 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         return self._act_space
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
-        poses = snapshot = None
-        if options is not None:
-            if not isinstance(options, dict):
-                raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
-            unknown = sorted(set(options) - set(RESET_OPTIONS))
-            if unknown:  # PettingZoo's own API test passes an arbitrary key, so this warns
-                import gymnasium
-
-                gymnasium.logger.warn(f"reset options {unknown} are ignored; valid: {list(RESET_OPTIONS)}")
-            poses = options.get("poses")
-            if poses is not None:
-                poses = np.asarray(poses, dtype=np.float64)[None]
-            snapshot = options.get("snapshot")
-            if snapshot is not None and poses is not None:
-                raise ValueError("reset options 'poses' and 'snapshot' exclude each other: a snapshot holds the poses")
-        if snapshot is not None:
-            if not isinstance(snapshot, Snapshot):
-                raise ValueError(
-                    f"reset option 'snapshot' must be a snapshot() of an env, got {type(snapshot).__name__}"
-                )
-            try:
-                check_snapshot(snapshot, len(self.possible_agents), self._fit)
-            except ValueError as exc:
-                raise ValueError(f"reset option 'snapshot': {exc}") from None
-            self.core.reset(seed=seed)  # the seed seeds the resets after this one
-            rec = self.core.restore([snapshot])
-        else:
-            rec = self.core.reset(seed=seed, poses=poses)
+        rec = self._start(seed, options)
         self.agents = list(self.possible_agents)
         self._live = frozenset(self.agents)  # what step's action dict must name
-        self._done = False
-        if self.render_mode == "human":
-            self.render()
         return self._obs_dict(), self._infos(rec)
 
     def step(self, actions: dict) -> tuple[dict, dict, dict, dict, dict]:
@@ -203,19 +146,12 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
         return self._advance(a)[:4]
 
     def _advance(self, actions: np.ndarray, checked: bool = False) -> tuple:
-        """:meth:`step_array` with the observations: ``(record, rewards (N,), terminated, truncated,
-        observations (N, size))``, in one compiled call (``FormationCore.act_observe``). The faces
-        step here; ``checked``: they have made ``actions`` a finite float64 ``(N, 2)`` array."""
+        """:meth:`step_array` with the observations (see :meth:`SingleEnvFace._advance`); every agent
+        leaves when the episode ends."""
+        out = super()._advance(actions, checked)
         if self._done:
-            raise RuntimeError("step() called after the episode ended; call reset() first")
-        rec, rewards, term, trunc, obs = self.core.act_observe(actions[None], checked=checked)
-        term, trunc = bool(term[0]), bool(trunc[0])
-        if term or trunc:
             self.agents = []
-            self._done = True
-        if self.render_mode == "human":
-            self.render()
-        return rec, rewards[0], term, trunc, obs[0]
+        return out
 
     def _check_actions(self, actions) -> np.ndarray:
         if not isinstance(actions, dict):
@@ -285,17 +221,6 @@ class FormationParallelEnv(DrawsFrames, ParallelEnv):
     def baseline_actions(self) -> dict:
         """The scripted C1 action for each live agent at the current state (physical units)."""
         return {a: self.core.base[0, i].copy() for i, a in enumerate(self.agents)}
-
-    def render(self):
-        if self.render_mode is None:
-            import gymnasium
-
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        return self.frames((0,))[0]
-
-    def close(self):
-        self.close_renderer()
 
     @property
     def state_space(self) -> spaces.Box:

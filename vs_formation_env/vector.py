@@ -21,18 +21,17 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvObs, VecEnvStepReturn
 except ImportError as exc:  # pragma: no cover - exercised only without the train extra
     raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install -e ".[train]"') from exc
 
-from .config import check_choice, check_int, check_number
+from .config import check_int, check_number
+from .faces import build_face, check_render_envs
 from .metrics import EpisodeMetrics
 from .render import DrawsFrames
-from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, check_snapshot, fit_of, split_overrides
+from .task import check_snapshot
 
 
 class FormationVecEnv(DrawsFrames, VecEnv):
@@ -55,23 +54,16 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         render_envs: tuple[int, ...] = (0,),
         **overrides,
     ):
-        if render_mode is not None:
-            check_choice("render_mode", render_mode, ("rgb_array",))
-        scenario_kw, option_kw = split_overrides(overrides)
-        self.options = EnvOptions(**option_kw)
-        self.core = FormationCore(get_scenario_source(scenario, **scenario_kw), n_envs, self.options)
+        parts = build_face(scenario, n_envs, overrides, render_mode=render_mode, render_modes=("rgb_array",))
+        self.options, self.core = parts.options, parts.core
         self.n_formations, self.n_robots = self.core.sim.n_envs, self.core.sim.n_robots
         self.centralised = bool(centralised)
-        sc = self.core.sim.scenarios[0]
-        self._fit = fit_of(sc)  # what a start_from snapshot's scenario must share with the spaces
-        lo, hi = self.core.layout.bounds(sc.v_max, sc.w_max)
+        self._fit = parts.fit  # what a start_from snapshot's scenario must share with the spaces
         per = 1 if not centralised else self.n_robots
-        obs_space = spaces.Box(np.tile(lo, per), np.tile(hi, per), dtype=np.float32)
-        act_space = spaces.Box(-1.0, 1.0, (2 * per,), dtype=np.float32)
         slots = self.n_formations * (1 if centralised else self.n_robots)
         self.render_mode = render_mode  # read by VecEnv.__init__ through get_attr
-        super().__init__(slots, obs_space, act_space)
-        self.render_envs = tuple(check_int("render_envs", b, low=0, high=self.n_formations - 1) for b in render_envs)
+        super().__init__(slots, parts.observation_space(per), parts.normalised_action_space(per))
+        self.render_envs = check_render_envs(render_envs, self.n_formations)
         self.metrics = EpisodeMetrics(self.n_formations, self.n_robots)
         self._actions: np.ndarray | None = None
         self._started = False

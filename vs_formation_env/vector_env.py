@@ -29,15 +29,13 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from .config import check_choice, check_int
+from .faces import build_face, check_render_envs
 from .metrics import METRIC_NAMES, EpisodeMetrics
 from .render import DrawsFrames
-from .scenarios import get_scenario_source
-from .task import EnvOptions, FormationCore, split_overrides
 
 _MODES = {m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}
 
@@ -70,24 +68,23 @@ class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
         if isinstance(autoreset_mode, AutoresetMode):
             autoreset_mode = autoreset_mode.value
         mode = _MODES[check_choice("autoreset_mode", autoreset_mode, tuple(_MODES))]
-        if render_mode is not None:
-            check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
-        self.render_envs = tuple(check_int("render_envs", b, low=0, high=num_envs - 1) for b in render_envs)
-        if max_episode_steps is not None:
-            overrides.setdefault("max_steps", max_episode_steps)
-        scenario_kw, option_kw = split_overrides(overrides)
-        self.options = EnvOptions(**option_kw)
-        self.core = FormationCore(get_scenario_source(scenario, **scenario_kw), num_envs, self.options)
-        sim = self.core.sim
-        self.num_envs, self.n_robots = num_envs, sim.n_robots
+        self.render_envs = check_render_envs(render_envs, num_envs)  # checked before the overrides
+        parts = build_face(
+            scenario,
+            num_envs,
+            overrides,
+            render_mode=render_mode,
+            render_modes=self.metadata["render_modes"],
+            max_steps=max_episode_steps,
+        )
+        self.options, self.core = parts.options, parts.core
+        self.num_envs, self.n_robots = num_envs, self.core.sim.n_robots
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
         self.render_mode = render_mode
-        sc = sim.scenarios[0]
-        lo, hi = self.core.layout.bounds(sc.v_max, sc.w_max)
         n = self.n_robots
-        self.single_observation_space = spaces.Box(np.tile(lo, n), np.tile(hi, n), dtype=np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
+        self.single_observation_space = parts.observation_space(n)
+        self.single_action_space = parts.normalised_action_space(n)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.metrics = EpisodeMetrics(num_envs, n)
