@@ -1,20 +1,20 @@
 """The registered Gymnasium env: the whole team as one centralised agent.
 
 ``gymnasium.make("vs_formation_env/Formation-v0", scenario="paper_set1", **overrides)``
-after ``import vs_formation_env``.
+after ``import vs_formation_env``. It holds its own :class:`~vs_formation_env.task.FormationCore`
+(built and run as the ParallelEnv's, by :mod:`.faces`) and steps it directly.
 """
 
 from __future__ import annotations
 
 import gymnasium
 import numpy as np
-from gymnasium import spaces
 
 from .config import all_finite
-from .env import FormationParallelEnv
+from .faces import SingleEnvFace
 
 
-class FormationGymEnv(gymnasium.Env):
+class FormationGymEnv(SingleEnvFace, gymnasium.Env):
     """Centralised formation control: joint observation, joint action.
 
     ## Observation space
@@ -54,29 +54,26 @@ class FormationGymEnv(gymnasium.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
     def __init__(self, scenario="paper_set1", render_mode: str | None = None, **overrides):
-        self.par = FormationParallelEnv(scenario, render_mode=render_mode, **overrides)
-        self.render_mode = render_mode
-        agents = self.par.possible_agents
-        box = self.par.observation_space(agents[0])
-        n = len(agents)
-        self.observation_space = spaces.Box(np.tile(box.low, n), np.tile(box.high, n), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
-        self.max_episode_steps = self.par.core.clock.step_limit_for(self.par.scenario)
+        max_cycles = overrides.pop("max_cycles", None)  # accepted as by the ParallelEnv
+        parts = self._build(scenario, render_mode, overrides, max_steps=max_cycles)
+        n = self.core.sim.n_robots
+        self.observation_space = parts.observation_space(n)
+        self.action_space = parts.normalised_action_space(n)
+        self.max_episode_steps = self.core.clock.step_limit_for(parts.scenario)
 
     def _observation(self) -> np.ndarray:
-        return self.par.core.observations()[0].ravel()
+        return self.core.observations()[0].ravel()
 
     def _info(self) -> dict:
-        core = self.par.core
-        return core.batch_info(core.sim.record, 0)
+        return self.core.batch_info(self.core.sim.record, 0)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        self.par.reset(seed=seed, options=options)
+        self._start(seed, options)
         return self._observation(), self._info()
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
-        n = len(self.par.possible_agents)
+        n = self.core.sim.n_robots
         try:
             a = np.asarray(action, dtype=np.float64)
         except (ValueError, TypeError):
@@ -85,13 +82,5 @@ class FormationGymEnv(gymnasium.Env):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
         if not all_finite(a):
             raise ValueError("action must be finite (found NaN or inf)")
-        _, rewards, term, trunc, obs = self.par._advance(
-            self.par.core.from_normalised(a.reshape(1, n, 2))[0], checked=True
-        )
+        _, rewards, term, trunc, obs = self._advance(self.core.from_normalised(a.reshape(1, n, 2))[0], checked=True)
         return obs.ravel(), float(rewards.sum()), term, trunc, self._info()
-
-    def render(self):
-        return self.par.render()
-
-    def close(self):
-        self.par.close()
