@@ -31,7 +31,7 @@ PPO_KW = dict(
 def ours(slots: int):
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from vs_formation_env.vector import FormationVecEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
 
     return VecMonitor(FormationVecEnv("random_medium_train", n_envs=slots // 3, action_mode="residual"))
 

@@ -65,7 +65,7 @@ def hard70(out: dict) -> None:
 
 def compute() -> dict[str, np.ndarray]:
     import vs_formation_env as vfe
-    from vs_formation_env.vector import FormationVecEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
 
     out: dict[str, np.ndarray] = {}
     _closed_loop(vfe.FormationSim(vfe.get_scenario("paper_set1")), vfe.C1Policy(), 2900, 0, out, "set1_c1")

@@ -175,7 +175,7 @@ def test_actions_that_are_not_numbers_or_have_the_wrong_shape_are_refused_on_eve
     import gymnasium
 
     from vs_formation_env.task import EnvOptions, FormationCore
-    from vs_formation_env.vector import FormationVecEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
 
     e, clean = vfe.parallel_env("paper_set1"), vfe.parallel_env("paper_set1")
     good = {a: np.array([0.2, 0.1]) for a in e.possible_agents}
@@ -511,7 +511,7 @@ def test_zero_residual_with_a_decision_period_is_still_c1_at_every_control_step(
 
 
 def test_an_episode_ending_inside_a_decision_period_ends_there():
-    from vs_formation_env.vector import FormationVecEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
 
     venv = FormationVecEnv("paper_set1", n_envs=2, decision_period=5, max_steps=7)
     venv.reset()

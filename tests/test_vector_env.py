@@ -16,7 +16,7 @@ from gymnasium.vector import AutoresetMode
 
 import vs_formation_env as vfe
 from vs_formation_env.task import ROBOT_INFO_KEYS, TEAM_INFO_KEYS
-from vs_formation_env.vector_env import FormationVectorEnv
+from vs_formation_env.gym_vector_env import FormationVectorEnv
 
 ID = "vs_formation_env/Formation-v0"
 #: short episodes (some end by collision, some by the clock) so autoresets happen within the test
@@ -208,7 +208,7 @@ def test_record_video_writes_a_video(tmp_path):
 def test_sb3_vec_video_recorder_on_the_formation_vecenv(tmp_path):
     from stable_baselines3.common.vec_env import VecVideoRecorder
 
-    from vs_formation_env.vector import FormationVecEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
 
     venv = FormationVecEnv("paper_set1", n_envs=2, render_mode="rgb_array", max_steps=30)
     rec = VecVideoRecorder(venv, str(tmp_path), record_video_trigger=lambda s: s == 0, video_length=10)

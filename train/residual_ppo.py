@@ -448,7 +448,7 @@ def make_venv(a: Args, hard: list[int] | None = None, starts: list | None = None
     :param start_seed: the seed of the trapped-start draws (default ``--seed``)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from vs_formation_env.vector import FormationVecEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
 
     overrides, options = task_of(a)
     if hard is None and (a.hard_fraction or a.trapped_starts):

@@ -28,7 +28,7 @@ def _register() -> None:
         gymnasium.register(
             id="vs_formation_env/Formation-v0",
             entry_point="vs_formation_env.gym_env:FormationGymEnv",
-            vector_entry_point="vs_formation_env.vector_env:FormationVectorEnv",
+            vector_entry_point="vs_formation_env.gym_vector_env:FormationVectorEnv",
         )
     if "vs_formation_env/Formation-v0" not in pettingzoo.parallel_registry:
         pettingzoo.register("parallel", "vs_formation_env/Formation-v0", "vs_formation_env.env:parallel_env")
