@@ -174,8 +174,8 @@ def test_actions_that_are_not_numbers_or_have_the_wrong_shape_are_refused_on_eve
     adds C1's (B, N, 2) actions) raise ValueError before anything moves."""
     import gymnasium
 
-    from vs_formation_env.task import EnvOptions, FormationCore
     from vs_formation_env.sb3_vec_env import FormationVecEnv
+    from vs_formation_env.task import EnvOptions, FormationCore
 
     e, clean = vfe.parallel_env("paper_set1"), vfe.parallel_env("paper_set1")
     good = {a: np.array([0.2, 0.1]) for a in e.possible_agents}

@@ -13,8 +13,8 @@ import pytest
 import vs_formation_env as vfe
 from train import residual_ppo
 from train.policy import LearnedPolicy, load_model
-from vs_formation_env.task import EnvOptions
 from vs_formation_env.sb3_vec_env import FormationVecEnv
+from vs_formation_env.task import EnvOptions
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SMALL = [

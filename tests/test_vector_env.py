@@ -15,8 +15,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import vs_formation_env as vfe
-from vs_formation_env.task import ROBOT_INFO_KEYS, TEAM_INFO_KEYS
 from vs_formation_env.gym_vector_env import FormationVectorEnv
+from vs_formation_env.task import ROBOT_INFO_KEYS, TEAM_INFO_KEYS
 
 ID = "vs_formation_env/Formation-v0"
 #: short episodes (some end by collision, some by the clock) so autoresets happen within the test
