@@ -1,5 +1,12 @@
 """The options of the environment faces (:class:`EnvOptions`): each declared once, with its
-default, its range and its help text; the task itself is the :class:`~vs_formation_env.config.Scenario`."""
+default, its allowed values and its help text; the task itself is the :class:`~vs_formation_env.config.Scenario`.
+
+Each field's ``metadata`` holds its declaration: ``kind`` (``choice``, ``number``, ``integer``,
+``switch`` or ``gains``), ``help`` (one line of text, what the trainers' ``--flags`` show),
+``range`` (``(low, high, low excluded)`` for a number or an integer), ``choices`` and ``none``
+(None is allowed). :func:`check_option` checks a value against it, :data:`OPTION_RANGES` and
+:func:`option_help` read it.
+"""
 
 from __future__ import annotations
 
@@ -14,78 +21,89 @@ from .observation import ObsLayout
 #: ``absolute``: the action is (v, w); ``residual``: a correction added to C1's action.
 ACTION_MODES = ("absolute", "residual")
 
-#: The range of each numeric :class:`EnvOptions` weight, ``name: (low, high, low excluded)``:
-#: bounds that keep every reward finite.
-OPTION_RANGES = {
-    "residual_scale": (0.0, 10.0, False),
-    "collision_penalty": (0.0, 1e6, False),
-    "tracking_weight": (0.0, 1e3, False),
-    "progress_weight": (0.0, 1e3, False),
-    "gamma_cap": (0.0, 1e6, True),
-}
+
+def _declare(kind: str, help: str, default: Any = dataclasses.MISSING, **meta) -> Any:
+    """A field of :class:`EnvOptions` with its declaration in ``metadata`` (see the module's docstring)."""
+    metadata = {"kind": kind, "help": " ".join(help.split()), "range": None, "choices": None, "none": False, **meta}
+    if kind == "gains":
+        return dataclasses.field(default_factory=C1Gains, metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def _choice(default: str, choices: tuple, help: str) -> Any:
+    return _declare("choice", help, default, choices=choices)
+
+
+def _number(default: float, low: float, high: float, help: str, low_open: bool = False) -> Any:
+    return _declare("number", help, default, range=(low, high, low_open))
+
+
+def _integer(default: int | None, low: int, high: int, help: str, none: bool = False) -> Any:
+    return _declare("integer", help, default, range=(low, high, False), none=none)
+
+
+def _switch(default: bool, help: str) -> Any:
+    return _declare("switch", help, default)
 
 
 @dataclass(frozen=True)
 class EnvOptions:
-    """Options of the environment faces (the task itself is the :class:`Scenario`)."""
+    """Options of the environment faces (the task itself is the :class:`Scenario`). Each field's
+    default, range and help text are declared here, once (``dataclasses.fields(EnvOptions)``)."""
 
-    #: ``"absolute"``: the action is (v, w) in m/s and rad/s; ``"residual"``: an action in [-1, 1]^2,
-    #: times ``residual_scale`` times the limits, is added to the C1 action.
-    action_mode: str = "absolute"
-    #: Fraction of (v_max, w_max) that a full residual action adds.
-    residual_scale: float = 0.3
-    #: End the episode for every robot at the first collision.
-    terminate_on_collision: bool = True
-    #: Penalty given to a robot that collides (once, at the step it happens).
-    collision_penalty: float = 10.0
-    #: Cap on Gamma_i in the reward and the observation.
-    gamma_cap: float = 10.0
-    #: Weight of the tracking term e_i of F_obj in the reward.
-    tracking_weight: float = 1.0
-    #: Weight of the progress term s' dt (shared equally by the robots).
-    progress_weight: float = 1.0
-    #: Truncate after this many steps (``None``: the scenario's time limit over dt).
-    max_steps: int | None = None
-    #: K nearest obstacles in the observation.
-    k_obstacles: int = 4
-    #: K nearest other robots in the observation.
-    k_robots: int = 3
-    #: Append the scripted C1 action to each robot's observation.
-    include_c1_action: bool = False
-    #: Append each listed obstacle's velocity and each listed robot's failed flag to the observation
-    #: (for moving obstacles and robot failures).
-    observe_dynamics: bool = False
-    #: Gains of the C1 controller whose reference (and, in residual mode, action) the env uses.
-    c1_gains: C1Gains = dataclasses.field(default_factory=C1Gains)
-    #: Control periods an action is held for: the policy decides every ``decision_period`` steps of
-    #: ``dt`` while the simulator and C1 keep running at ``dt`` (a residual is added to C1's latest
-    #: action at each of them). A face's step then spans that many control periods, its reward is
-    #: their sum, and an episode that ends inside the period ends there.
-    decision_period: int = 1
-    #: The shield, m (0: off): a robot within this distance of a collision (centre to the singular
-    #: radius of an obstacle or another robot, under the scenario's collision model) gets C1's action
-    #: instead of the policy's. It is part of the task, so a model is evaluated with the shield it
-    #: was trained with.
-    shield_clearance: float = 0.0
+    action_mode: str = _choice(
+        "absolute",
+        ACTION_MODES,
+        "'absolute': the action is (v, w) in m/s and rad/s; 'residual': an action in [-1, 1]^2, times "
+        "residual_scale times the limits, is added to C1's action (a zero residual is C1).",
+    )
+    # The ranges of the weights are bounds that keep every reward finite.
+    residual_scale: float = _number(0.3, 0.0, 10.0, "Fraction of (v_max, w_max) that a full residual action adds.")
+    terminate_on_collision: bool = _switch(True, "End the episode for every robot at the first collision.")
+    collision_penalty: float = _number(
+        10.0, 0.0, 1e6, "Penalty given to a robot that collides (once, at the step it happens)."
+    )
+    gamma_cap: float = _number(10.0, 0.0, 1e6, "Cap on Gamma_i in the reward and the observation.", low_open=True)
+    tracking_weight: float = _number(1.0, 0.0, 1e3, "Weight of the tracking term e_i of F_obj in the reward.")
+    progress_weight: float = _number(1.0, 0.0, 1e3, "Weight of the progress term s' dt (shared equally by the robots).")
+    max_steps: int | None = _integer(
+        None, 1, 10**9, "Truncate after this many steps (none: the scenario's time limit over dt).", none=True
+    )
+    k_obstacles: int = _integer(4, 0, 64, "K nearest obstacles in the observation.")
+    k_robots: int = _integer(3, 0, 64, "K nearest other robots in the observation.")
+    include_c1_action: bool = _switch(False, "Append the scripted C1 action to each robot's observation.")
+    observe_dynamics: bool = _switch(
+        False,
+        "Append each listed obstacle's velocity and each listed robot's failed flag to the observation "
+        "(for moving obstacles and robot failures).",
+    )
+    c1_gains: C1Gains = _declare(
+        "gains", "Gains of the C1 controller whose reference (and, in residual mode, action) the env uses."
+    )
+    decision_period: int = _integer(
+        1,
+        1,
+        10_000,
+        "Control periods an action is held for: the policy decides every decision_period steps of dt while "
+        "the simulator and C1 keep running at dt (a residual is added to C1's latest action at each of them). "
+        "A face's step then spans that many control periods, its reward is their sum, and an episode that "
+        "ends inside the period ends there.",
+    )
+    shield_clearance: float = _number(
+        0.0,
+        0.0,
+        10.0,
+        "The shield, m (0: off): a robot within this distance of a collision (centre to the singular radius "
+        "of an obstacle or another robot, under the scenario's collision model) gets C1's action instead of "
+        "the policy's. It is part of the task, so a model is evaluated with the shield it was trained with.",
+    )
 
     def __post_init__(self):
-        check_choice("action_mode", self.action_mode, ACTION_MODES)
-        for name, (low, high, low_open) in OPTION_RANGES.items():
-            check_number(name, getattr(self, name), low=low, high=high, low_open=low_open)
-        for name in ("terminate_on_collision", "include_c1_action", "observe_dynamics"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        if self.max_steps is not None:
-            check_int("max_steps", self.max_steps, low=1, high=10**9)
-        check_int("k_obstacles", self.k_obstacles, low=0, high=64)
-        check_int("k_robots", self.k_robots, low=0, high=64)
-        check_int("decision_period", self.decision_period, low=1, high=10_000)
-        check_number("shield_clearance", self.shield_clearance, low=0.0, high=10.0)
-        if isinstance(self.c1_gains, dict):  # the table form of to_dict / a config file
-            reject_unknown("c1_gains", self.c1_gains, [f.name for f in dataclasses.fields(C1Gains)])
-            object.__setattr__(self, "c1_gains", C1Gains(**self.c1_gains))
-        if not isinstance(self.c1_gains, C1Gains):
-            raise ValueError(f"c1_gains must be a C1Gains or a table of its fields, got {self.c1_gains!r}")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            checked = check_option(f.name, value)
+            if checked is not value:  # the gains' table form
+                object.__setattr__(self, f.name, checked)
 
     @property
     def layout(self) -> ObsLayout:
@@ -105,7 +123,57 @@ class EnvOptions:
         return cls(**data)
 
 
-OPTION_NAMES = tuple(f.name for f in dataclasses.fields(EnvOptions))
+_FIELDS = {f.name: f for f in dataclasses.fields(EnvOptions)}
+OPTION_NAMES = tuple(_FIELDS)
+
+#: The range of each numeric :class:`EnvOptions` option, ``name: (low, high, low excluded)``, read from
+#: its declaration (the integer options' ranges are in their declarations too: :func:`declaration`).
+OPTION_RANGES = {name: f.metadata["range"] for name, f in _FIELDS.items() if f.metadata["kind"] == "number"}
+
+
+def declaration(name: str) -> dataclasses.Field:
+    """The field of :class:`EnvOptions` named ``name`` (its default, and its declaration in ``metadata``)."""
+    reject_unknown("env options", {name: None}, OPTION_NAMES)
+    return _FIELDS[name]
+
+
+def option_default(name: str) -> Any:
+    """The declared default of option ``name``."""
+    f = declaration(name)
+    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
+
+
+def option_help(name: str) -> str:
+    """The declared help text of option ``name`` (one line)."""
+    return declaration(name).metadata["help"]
+
+
+def check_option(name: str, value: Any, label: str | None = None) -> Any:
+    """``value`` checked against the declaration of option ``name``: a ValueError naming ``label``
+    (default ``name``) and what is allowed. Returns ``value``, the gains' table form as :class:`C1Gains`."""
+    meta = declaration(name).metadata
+    label = name if label is None else label
+    kind = meta["kind"]
+    if meta["none"] and value is None:
+        return value
+    if kind == "choice":
+        check_choice(label, value, meta["choices"])
+    elif kind == "switch":
+        if not isinstance(value, bool):
+            raise ValueError(f"{label} must be True or False, got {value!r}")
+    elif kind == "number":
+        low, high, low_open = meta["range"]
+        check_number(label, value, low=low, high=high, low_open=low_open)
+    elif kind == "integer":
+        low, high, _ = meta["range"]
+        check_int(label, value, low=low, high=high)
+    elif kind == "gains":
+        if isinstance(value, dict):  # the table form of to_dict / a config file
+            reject_unknown(label, value, [f.name for f in dataclasses.fields(C1Gains)])
+            return C1Gains(**value)
+        if not isinstance(value, C1Gains):
+            raise ValueError(f"{label} must be a C1Gains or a table of its fields, got {value!r}")
+    return value
 
 
 def split_overrides(overrides: dict) -> tuple[dict, dict]:
