@@ -196,7 +196,7 @@ def test_resume_refuses_changed_flags_and_a_run_is_not_overwritten(tmp_path, cap
         (["--gae-lambda", "1.5"], "--gae-lambda must be a number in [0.0, 1.0]"),
         (["--log-std-init", "nan"], "--log-std-init must be a number in [-20.0, 2.0]"),
         (["--net-arch", "0"], "--net-arch must be one or more layer sizes >= 1"),
-        (["--residual-scale=-1"], "residual_scale must be"),
+        (["--residual-scale=-1"], "--residual-scale must be a finite number in [0.0, 10.0]"),
         (["--eval-seeds", "101"], "--eval-seeds must be at most 100"),
         (["--hard-fraction", "1.5"], "--hard-fraction must be a number in [0, 1]"),
         (["--hard-pool", "0"], "--hard-pool must be in [1, 1000000]"),

@@ -26,7 +26,6 @@ import argparse
 import dataclasses
 import importlib.util
 import json
-import math
 import os
 import shutil
 import signal
@@ -41,6 +40,8 @@ from vs_formation_env.io import atomic_path, write_json
 from vs_formation_env.scenarios import LEVELS, SPLITS, TEST_SEEDS, VALIDATION_SEEDS, FieldMixture, parse_random_name
 from vs_formation_env.task import EnvOptions
 
+from . import cli
+from .cli import Terminated, on_sigterm, task_field, task_of
 from .policy import (
     CONFIG_NAME,
     CheckpointError,
@@ -63,30 +64,18 @@ class Args:
     ``n_steps`` x slots (6,144 agent-steps at the defaults)."""
     n_envs: int = 32
     """Formations simulated in parallel (slots = n_envs x robots)."""
-    action_mode: str = "residual"
-    """``residual`` (C1 plus a learned correction) or ``absolute`` (PPO from scratch)."""
-    residual_scale: float = 2.0
-    """A full residual adds this fraction of (v_max, w_max): 2 lets the policy override C1 entirely
-    (C1's action is within the limits, so C1 plus twice the limits reaches any action)."""
+    # the task flags: their defaults (the training recipe's or the env options'), ranges and help are train.cli's
+    action_mode: str = task_field("action_mode")
+    residual_scale: float = task_field("residual_scale")
     centralised: bool = False
     """One slot per formation with the joint observation and action, instead of one per robot."""
-    dt: float = 0.01
-    """Control period, s."""
-    include_c1_action: bool = True
-    """Show each robot C1's action in its observation (what a full-authority residual corrects)."""
-    observe_dynamics: bool = False
-    """Show each robot the listed obstacles' velocities and the listed robots' failed flags (for the
-    ``dynamic`` level, moving obstacles and failures; ``EnvOptions.observe_dynamics``)."""
-    shield_clearance: float = 0.05
-    """The shield, m (0: off): within this distance of a collision a robot gets C1's action. Saved with
-    the model, so evaluation uses the same shield."""
-    gamma_cap: float = 10.0
-    """Cap on Gamma_i in the reward and the observation (``EnvOptions.gamma_cap``)."""
-    collision_penalty: float = 10.0
-    """Reward penalty of a robot's collision, which also ends the episode (``EnvOptions.collision_penalty``)."""
-    decision_period: int = 10
-    """Control periods each action is held for (the policy decides every ``decision_period * dt`` s;
-    C1 and the simulator keep ``dt``). ``gamma`` is per decision, so its horizon grows with it."""
+    dt: float = task_field("dt")
+    include_c1_action: bool = task_field("include_c1_action")
+    observe_dynamics: bool = task_field("observe_dynamics")
+    shield_clearance: float = task_field("shield_clearance")
+    gamma_cap: float = task_field("gamma_cap")
+    collision_penalty: float = task_field("collision_penalty")
+    decision_period: int = task_field("decision_period")
     n_steps: int = 64
     """PPO rollout length per slot."""
     batch_size: int = 1024
@@ -160,38 +149,9 @@ class Args:
 
 
 def build_parser(suppress_defaults: bool = False) -> argparse.ArgumentParser:
-    """One ``--flag`` per field of :class:`Args`, its help text the field's docstring
-    (``suppress_defaults``: a parser whose namespace holds only the flags given)."""
-    import ast
-    import inspect
-
-    docs: dict[str, str] = {}
-    tree = ast.parse(inspect.getsource(Args))
-    body = tree.body[0].body
-    for node, nxt in zip(body, body[1:] + [None], strict=True):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = nxt.value.value
-    ap = argparse.ArgumentParser(
-        prog="python -m train.residual_ppo",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=__doc__.split("\n\n", 1)[1],
-    )
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        given = argparse.SUPPRESS if suppress_defaults else default
-        if isinstance(default, bool):
-            ap.add_argument(flag, action=argparse.BooleanOptionalAction, default=given, help=docs.get(f.name))
-        elif isinstance(default, list):
-            ap.add_argument(
-                flag, type=int, nargs="+", default=given, help=docs.get(f.name, "") + f" (default: {default})"
-            )
-        else:
-            ap.add_argument(
-                flag, type=type(default), default=given, help=docs.get(f.name, "") + f" (default: {default})"
-            )
-    return ap
+    """One ``--flag`` per field of :class:`Args` (``suppress_defaults``: a parser whose namespace holds
+    only the flags given); see ``train.cli.build_parser``."""
+    return cli.build_parser(Args, "python -m train.residual_ppo", __doc__, suppress_defaults)
 
 
 def parse_args(argv=None) -> Args:
@@ -208,11 +168,7 @@ def parse_args(argv=None) -> Args:
         return args  # check_out says that there is no run to continue
     if not isinstance(saved, dict):
         return args
-    saved = {**BEFORE_THE_FLAG, **saved}
-    keep = {
-        k: saved[k] for k in Args.__dataclass_fields__ if k in saved and k not in given | {"resume", "force", "out"}
-    }
-    return dataclasses.replace(args, **keep)
+    return cli.keep_saved_flags(args, given, {**BEFORE_THE_FLAG, **saved})
 
 
 #: Flags that may change on ``--resume`` (how long, where and how often to report); the others define the run.
@@ -232,14 +188,24 @@ RESUMABLE = frozenset(
 )
 
 
+#: The range of each of PPO's numbers, ``name: (low, high, low excluded)``.
+PPO_RANGES = {
+    "learning_rate": (0.0, 1.0, True),
+    "gamma": (0.0, 1.0, True),
+    "gae_lambda": (0.0, 1.0, False),
+    "clip_range": (0.0, 10.0, True),
+    "ent_coef": (0.0, 10.0, False),
+    "log_std_init": (-20.0, 2.0, False),
+}
+
+
 #: What a run saved before a flag existed did, for the flags that came later: a resume must match it.
 BEFORE_THE_FLAG = {"lr_schedule": "constant", "hard_fraction": 0.0, "trapped_starts": 0.0, "curriculum": ""}
 
 
 def check_args(a: Args) -> None:
     """Every flag in its range (a ValueError naming the flag and what is allowed), before anything runs."""
-    if a.action_mode not in ("residual", "absolute"):
-        raise ValueError(f"--action-mode must be 'residual' or 'absolute', got {a.action_mode!r}")
+    cli.check_task_flags(a)
     if a.lr_schedule not in ("constant", "linear"):
         raise ValueError(f"--lr-schedule must be 'constant' or 'linear', got {a.lr_schedule!r}")
     for name in (
@@ -256,26 +222,14 @@ def check_args(a: Args) -> None:
             raise ValueError(f"{flag(name)} must be >= 1, got {getattr(a, name)}")
     if a.eval_freq < 0 or a.critic_warmup_steps < 0:
         raise ValueError("--eval-freq and --critic-warmup-steps must be >= 0")
-    ranges = {  # name: (low, high, low open)
-        "learning_rate": (0.0, 1.0, True),
-        "gamma": (0.0, 1.0, True),
-        "gae_lambda": (0.0, 1.0, False),
-        "clip_range": (0.0, 10.0, True),
-        "ent_coef": (0.0, 10.0, False),
-        "log_std_init": (-20.0, 2.0, False),
-    }
-    for name, (lo, hi, lo_open) in ranges.items():
-        v = getattr(a, name)
-        ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
-        if not ok:
-            raise ValueError(f"{flag(name)} must be a number in {'(' if lo_open else '['}{lo}, {hi}], got {v!r}")
+    cli.check_ranges(a, PPO_RANGES)
     if not a.net_arch or any(not isinstance(n, int) or n < 1 for n in a.net_arch):
         raise ValueError(f"--net-arch must be one or more layer sizes >= 1, got {a.net_arch!r}")
     if a.eval_seeds > len(VALIDATION_SEEDS):
         raise ValueError(f"--eval-seeds must be at most {len(VALIDATION_SEEDS)}, got {a.eval_seeds}")
     check_training_scenario(a.scenario)
     check_mixture(a)
-    task_of(a)  # the task's own validation: residual scale and the other env options
+    task_of(a)  # the task's own validation, of the options together
 
 
 def check_mixture(a: Args) -> None:
@@ -415,23 +369,6 @@ def check_out(a: Args) -> None:
 def resume_seed(a: Args, steps: int) -> int:
     """The env seed on resuming after ``steps`` agent-steps: new episodes, not a replay of the first ones."""
     return int(np.random.SeedSequence([a.seed, steps]).generate_state(1)[0])
-
-
-def task_of(a: Args) -> tuple[dict, EnvOptions]:
-    """``(scenario overrides, env options)``: the task a run trains on, built in this one place.
-
-    Both are saved in ``config.json``; evaluation rebuilds exactly this task from them.
-    """
-    return {"dt": a.dt}, EnvOptions(
-        action_mode=a.action_mode,
-        residual_scale=a.residual_scale,
-        decision_period=a.decision_period,
-        include_c1_action=a.include_c1_action,
-        observe_dynamics=a.observe_dynamics,
-        shield_clearance=a.shield_clearance,
-        gamma_cap=a.gamma_cap,
-        collision_penalty=a.collision_penalty,
-    )
 
 
 def run_config(a: Args) -> dict:
@@ -693,15 +630,6 @@ def select_model(a: Args, steps: int) -> dict:
     }
     write_json(os.path.join(root, "selection.json"), selection)
     return selection
-
-
-class Terminated(Exception):
-    """SIGTERM during training: saved like Ctrl-C (``train.rllib_ppo`` handles it the same way)."""
-
-
-def on_sigterm(signum, frame):
-    """The SIGTERM handler of a training run: raise :class:`Terminated` where the run is."""
-    raise Terminated
 
 
 def train(a: Args) -> int:
