@@ -33,7 +33,7 @@ import vs_formation_env as vfe
 from vs_formation_env.task import EnvOptions
 
 from .policy import CONFIG_NAME, CheckpointError, LearnedPolicy, env_options
-from .rllib_ppo import CHECKPOINTS, LAST_NAME, MODULE_ID, PROGRESS_NAME, RLLIB_MARKER, args_from_config
+from .rllib_run import CHECKPOINTS, LAST_NAME, MODULE_ID, PROGRESS_NAME, RLLIB_MARKER, args_from_config
 
 
 class FormationRLlibEnv(ParallelPettingZooEnv):

@@ -35,96 +35,18 @@ import signal
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from vs_formation_env.io import write_json
-from vs_formation_env.task import EnvOptions
 
+from . import cli
+from .cli import Terminated, on_sigterm, task_of
 from .policy import CONFIG_NAME, check_training_scenario, flag, refuse_changed_flags
-from .residual_ppo import Args as SB3Args
-from .residual_ppo import Terminated, on_sigterm
+from .rllib_run import CHECKPOINTS, LAST_NAME, MODULE_ID, PROGRESS_NAME, RLLIB_MARKER, Args
 
-#: train.residual_ppo's defaults: the task flags of both trainers default to the same task
-SB3_TASK = SB3Args()
-
-#: The one RLModule every robot maps to (parameter sharing).
-MODULE_ID = "shared"
-#: ``<out>/checkpoints/`` holds one folder per checkpoint and, in LAST_NAME, the name of the newest.
-CHECKPOINTS = "checkpoints"
-LAST_NAME = "last.json"
-#: Written into each checkpoint folder beside RLlib's files: its iteration and step counts.
-PROGRESS_NAME = "vs_formation_progress.json"
-#: RLlib's marker file of an algorithm checkpoint.
-RLLIB_MARKER = "rllib_checkpoint.json"
 #: The env name registered with Ray Tune's registry.
 ENV_NAME = "vs_formation_parallel"
-
-
-@dataclass
-class Args:
-    """Training arguments (each is a ``--flag``)."""
-
-    scenario: str = "random_medium_train"
-    """Training scenario: a name, a TOML file, or random_<level>_train (a new field per episode)."""
-    total_timesteps: int = 3_000_000
-    """Agent-steps in total (one step of one robot; an env-step of N robots is N agent-steps)."""
-    num_env_runners: int = 2
-    """RLlib EnvRunner actors (one process and one CPU each); 0 samples in this process."""
-    num_envs_per_runner: int = 1
-    """Formations each env runner steps together (its module sees one batch of all their robots)."""
-    address: str | None = None
-    """Ray cluster to join: 'auto' (the cluster this machine joined with `ray start`), 'HOST:PORT'
-    or 'ray://HOST:10001' (Ray Client); 'local' or none: start a local Ray on this machine's cores."""
-    residual_scale: float = SB3_TASK.residual_scale
-    """A full residual adds this fraction of (v_max, w_max) to C1's action (2: the policy can override
-    C1 entirely). The task flags' defaults are train.residual_ppo's."""
-    decision_period: int = SB3_TASK.decision_period
-    """Control periods each action is held for (C1 and the simulator keep --dt; --gamma is per decision)."""
-    dt: float = SB3_TASK.dt
-    """Control period, s."""
-    include_c1_action: bool = SB3_TASK.include_c1_action
-    """Show each robot C1's action in its observation."""
-    shield_clearance: float = SB3_TASK.shield_clearance
-    """The shield, m (0: off): within this distance of a collision a robot gets C1's action."""
-    lr: float = 3e-4
-    """Adam learning rate."""
-    gamma: float = 0.995
-    """Discount factor (per decision)."""
-    gae_lambda: float = 0.95
-    """GAE lambda."""
-    clip_param: float = 0.2
-    """PPO clip range."""
-    entropy_coeff: float = 0.0
-    """Entropy bonus."""
-    train_batch_size: int = 6144
-    """Agent-steps sampled per iteration (over all env runners)."""
-    minibatch_size: int = 1024
-    """Agent-steps per SGD minibatch."""
-    num_epochs: int = 5
-    """Passes over each batch."""
-    log_std_init: float = -2.0
-    """Initial log standard deviation of the Gaussian policy (small: start near C1)."""
-    net_arch: list = field(default_factory=lambda: [128, 128])
-    """Hidden layers of the actor and of the critic."""
-    seed: int = 0
-    """Seed of the envs (each env runner's env gets its own stream) and of torch."""
-    checkpoint_freq: int = 10
-    """Iterations between checkpoints (one is always written at the end)."""
-    out: str = "runs/rllib_ppo"
-    """Output folder."""
-    resume: bool = False
-    """Continue from the last checkpoint in --out (the task and PPO flags must match its config.json)."""
-    force: bool = False
-    """Start afresh in an --out that holds a run (its checkpoints are deleted)."""
-    torch_threads: int = 1
-    """Torch threads in this process and in each env runner (1: the nets are small and cores are shared)."""
-
-    @property
-    def centralised(self) -> bool:
-        """Always per-robot slots (what ``train.residual_ppo.evaluate_model`` asks)."""
-        return False
 
 
 #: Flags that may change on ``--resume``: how long, where, on how many runners and how often to save.
@@ -143,41 +65,21 @@ RESUMABLE = frozenset(
 )
 
 
-class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Defaults in the help, and the module docstring's layout kept."""
-
-
 def build_parser(suppress_defaults: bool = False) -> argparse.ArgumentParser:
-    """One ``--flag`` per field of :class:`Args`, its help text the field's docstring
-    (``suppress_defaults``: a parser whose namespace holds only the flags given)."""
-    import ast
-    import inspect
+    """One ``--flag`` per field of :class:`Args` (``suppress_defaults``: a parser whose namespace holds
+    only the flags given); see ``train.cli.build_parser``."""
+    return cli.build_parser(Args, "python -m train.rllib_ppo", __doc__, suppress_defaults)
 
-    docs: dict[str, str] = {}
-    body = ast.parse(inspect.getsource(Args)).body[0].body
-    for node, nxt in zip(body, body[1:] + [None], strict=True):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = " ".join(nxt.value.value.split())
-    ap = argparse.ArgumentParser(
-        prog="python -m train.rllib_ppo",
-        description=__doc__.split("\n\n")[0],
-        formatter_class=_Formatter,
-        epilog=__doc__.split("\n\n", 1)[1],
-    )
-    for f in dataclasses.fields(Args):
-        option = flag(f.name)
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        kw = {"default": argparse.SUPPRESS if suppress_defaults else default, "help": docs[f.name]}
-        if isinstance(default, bool):
-            ap.add_argument(option, action=argparse.BooleanOptionalAction, **kw)
-        elif isinstance(default, list):
-            ap.add_argument(option, type=int, nargs="+", metavar="N", **kw)
-        elif default is None:
-            ap.add_argument(option, **kw)
-        else:
-            ap.add_argument(option, type=type(default), **kw)
-    return ap
 
+#: The range of each of PPO's numbers, ``name: (low, high, low excluded)``.
+PPO_RANGES = {
+    "lr": (0.0, 1.0, True),
+    "gamma": (0.0, 1.0, True),
+    "gae_lambda": (0.0, 1.0, False),
+    "clip_param": (0.0, 10.0, True),
+    "entropy_coeff": (0.0, 10.0, False),
+    "log_std_init": (-20.0, 2.0, False),
+}
 
 #: 'auto', 'local', 'HOST:PORT' or 'ray://HOST:PORT'
 _ADDRESS = re.compile(r"^(auto|local|(ray://)?[A-Za-z0-9_.\-]+:\d{1,5})$")
@@ -188,32 +90,16 @@ def check_args(a: Args) -> None:
     check_training_scenario(a.scenario)
     for name in ("total_timesteps", "num_envs_per_runner", "train_batch_size", "minibatch_size", "num_epochs"):
         _check_int(name, getattr(a, name), 1)
-    for name in ("checkpoint_freq", "torch_threads", "decision_period"):
+    for name in ("checkpoint_freq", "torch_threads"):
         _check_int(name, getattr(a, name), 1)
     _check_int("num_env_runners", a.num_env_runners, 0)
     _check_int("seed", a.seed, 0)
-    if a.decision_period > 10_000:
-        raise ValueError(f"--decision-period must be an integer in [1, 10000], got {a.decision_period}")
+    cli.check_task_flags(a)
     if a.minibatch_size > a.train_batch_size:
         raise ValueError(
             f"--minibatch-size must be at most --train-batch-size ({a.train_batch_size}), got {a.minibatch_size}"
         )
-    ranges = {  # name: (low, high, low open)
-        "lr": (0.0, 1.0, True),
-        "gamma": (0.0, 1.0, True),
-        "gae_lambda": (0.0, 1.0, False),
-        "clip_param": (0.0, 10.0, True),
-        "entropy_coeff": (0.0, 10.0, False),
-        "log_std_init": (-20.0, 2.0, False),
-        "residual_scale": (0.0, 2.0, False),
-        "dt": (0.0, 1.0, True),
-        "shield_clearance": (0.0, 10.0, False),
-    }
-    for name, (lo, hi, lo_open) in ranges.items():
-        v = getattr(a, name)
-        ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
-        if not ok:
-            raise ValueError(f"{flag(name)} must be a number in {'(' if lo_open else '['}{lo}, {hi}], got {v!r}")
+    cli.check_ranges(a, PPO_RANGES)
     if not a.net_arch or any(not isinstance(n, int) or not 1 <= n <= 4096 for n in a.net_arch):
         raise ValueError(f"--net-arch must be one or more layer sizes in [1, 4096], got {a.net_arch!r}")
     if a.address is not None and not _ADDRESS.match(a.address):
@@ -247,18 +133,6 @@ def _check_scenario(a: Args) -> None:
         raise ValueError(f"--scenario {a.scenario!r}: {exc}") from None
 
 
-def task_of(a: Args) -> tuple[dict, EnvOptions]:
-    """``(scenario overrides, env options)``: the task a run trains on, saved in ``config.json``;
-    ``train.evaluate`` rebuilds exactly this task from it."""
-    return {"dt": a.dt}, EnvOptions(
-        action_mode="residual",
-        residual_scale=a.residual_scale,
-        decision_period=a.decision_period,
-        include_c1_action=a.include_c1_action,
-        shield_clearance=a.shield_clearance,
-    )
-
-
 def run_config(a: Args) -> dict:
     """What ``config.json`` holds: every flag, the full task, and what wrote it."""
     import ray
@@ -273,11 +147,6 @@ def run_config(a: Args) -> dict:
         "scenario_overrides": overrides,
         "env_options": options.to_dict(),
     }
-
-
-def args_from_config(config: dict) -> Args:
-    """The :class:`Args` of a saved ``config.json`` (keys it does not know are left out)."""
-    return Args(**{k: v for k, v in config.items() if k in Args.__dataclass_fields__})
 
 
 def _ckpt_root(a: Args) -> str:
@@ -554,10 +423,7 @@ def parse_args(argv=None) -> Args:
     given = set(vars(build_parser(suppress_defaults=True).parse_args(argv)))
     saved = _read_config(args.out) if args.resume else {}
     if saved.get("trainer") == "rllib":
-        keep = {
-            k: saved[k] for k in Args.__dataclass_fields__ if k in saved and k not in given | {"resume", "force", "out"}
-        }
-        args = dataclasses.replace(args, **keep)
+        args = cli.keep_saved_flags(args, given, saved)
     # absolute: RLlib saves checkpoints through pyarrow, which refuses a relative path ("empty scheme")
     return dataclasses.replace(args, out=os.path.abspath(args.out)) if args.out else args
 
