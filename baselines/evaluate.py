@@ -43,7 +43,6 @@ import json
 import math
 import os
 import sys
-from dataclasses import dataclass
 
 try:  # Python >= 3.11
     import tomllib
@@ -57,21 +56,10 @@ from vs_formation_env.config import FIELD_NAMES, NONE_DEFAULT, PATH_LAWS, law_ch
 from vs_formation_env.io import FolderBusy, folder_lock, replaced_folder, write_json, write_text
 from vs_formation_env.metrics import METRIC_NAMES
 from vs_formation_env.policies import POLICIES, build_policy, policy_factory
-from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS, parse_random_name
 
-from .stats import paired_comparison
+from .jobs import Job, UsageError, compare, resolve_scenarios, setting_overrides
 
 SCHEMA_VERSION = 2
-
-#: Metrics compared seed by seed against the baseline (lower is better for each).
-COMPARED_METRICS = (
-    "f_obj_integral",
-    "completion_time",
-    "time_off_formation",
-    "trapped_time",
-    "rms_formation_error",
-    "control_effort",
-)
 
 _NUMBER = {"type": ["number", "null"]}
 _INTERVAL = {"type": ["array", "null"], "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
@@ -133,10 +121,6 @@ RESULTS_SCHEMA = {
         },
     },
 }
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported on one line, exit code 2."""
 
 
 # ---- policies --------------------------------------------------------------------------------
@@ -205,45 +189,6 @@ def parse_perturb(value: float | None) -> float:
     return float(value)
 
 
-@dataclass
-class Job:
-    """One (scenario, policy, law, dt, perturbation) cell, run as one batch over its seeds."""
-
-    label: str
-    scenarios: list
-    seeds: list
-    policy_spec: str
-    law: str
-    dt: float
-    perturb: float = 0.0
-    #: makes the policy; default: :func:`make_policy` of ``policy_spec``
-    factory: object = None
-    #: envs whose trajectory is recorded (for figures and time-window figures); empty: none
-    record: tuple = (0,)
-
-    @property
-    def key(self) -> tuple:
-        return (self.label, self.policy_spec, self.law, self.dt, self.perturb)
-
-
-def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overrides: dict):
-    """``(label, scenarios, seeds)``: one scenario per seed for a suite, else the one scenario repeated."""
-    kw = dict(overrides)
-    if law is not None:
-        kw["path_law"] = law
-    try:
-        suite = parse_random_name(spec)
-        if suite is not None and suite.seed is None:
-            default = {"test": TEST_SEEDS, "val": VALIDATION_SEEDS}.get(suite.split, range(100))
-            chosen = seeds if seeds is not None else list(default)
-            return spec, [vfe.random_field(suite.level, s, suite.split, **kw) for s in chosen], chosen
-        sc = vfe.get_scenario(spec, **kw)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    chosen = seeds if seeds is not None else [0]
-    return sc.name, [sc] * len(chosen), chosen
-
-
 #: The scenario fields ``--set`` can set: all but what defines the task itself (its name, path,
 #: formation, obstacles and free data).
 SETTABLE = tuple(f for f in FIELD_NAMES if f not in ("name", "path", "offsets", "obstacles", "meta"))
@@ -278,17 +223,6 @@ def parse_sets(items: list[str] | None) -> dict:
                 f"--set {name}: {text!r} is not a TOML value (a number, a quoted string or an array)"
             ) from None
     return out
-
-
-def setting_overrides(dt: float | None, perturb: float) -> dict:
-    """The scenario fields a protocol setting changes."""
-    kw: dict = {}
-    if dt is not None:
-        kw["dt"] = dt
-    if perturb > 0:
-        kw["init_pos_noise"] = perturb
-        kw["init_heading_noise"] = perturb
-    return kw
 
 
 # ---- running -------------------------------------------------------------------------------
@@ -356,44 +290,6 @@ _T975 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 
 def _t975(dof: int) -> float:
     """Student-t 97.5% quantile (two-sided 95% interval half-width factor)."""
     return _T975[dof - 1] if dof <= len(_T975) else 1.96
-
-
-def compare(policy_runs: list[dict], baseline_runs: list[dict]) -> dict:
-    """Paired statistics of one policy against the baseline over their common seeds (one cell)."""
-    base = {r["seed"]: r["metrics"] for r in baseline_runs}
-    pol = {r["seed"]: r["metrics"] for r in policy_runs}
-    seeds = sorted(set(base) & set(pol))
-    if not seeds:
-        return {}
-
-    def count(ms, test):
-        return sum(1 for s in seeds if test(ms[s]))
-
-    first = policy_runs[0]
-    return {
-        "scenario": first["scenario"],
-        "law": first["law"],
-        "dt": first["dt"],
-        "perturb": first["perturb"],
-        "policy": first["policy"],
-        "baseline": baseline_runs[0]["policy"],
-        "n_seeds": len(seeds),
-        "collision_runs": {
-            "policy": count(pol, lambda m: m["collisions"] > 0),
-            "baseline": count(base, lambda m: m["collisions"] > 0),
-        },
-        "unfinished_runs": {
-            "policy": count(pol, lambda m: not m["completed"]),
-            "baseline": count(base, lambda m: not m["completed"]),
-        },
-        "trapped_robots": {
-            "policy": sum(pol[s]["trapped_robots"] for s in seeds),
-            "baseline": sum(base[s]["trapped_robots"] for s in seeds),
-        },
-        "metrics": {
-            m: paired_comparison([pol[s][m] for s in seeds], [base[s][m] for s in seeds]) for m in COMPARED_METRICS
-        },
-    }
 
 
 def comparisons(runs: list[dict], baseline: str | None) -> list[dict]:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .jobs import Job, compare, resolve_scenarios, setting_overrides
 from .stats import paired_comparison
 
 #: The paper's comparisons: (scenario, label in the results, policy, law, overrides).
@@ -43,8 +44,6 @@ SET2 = ("paper_set2", "paper_set2_k10")
 
 def paper_jobs(dts, sigma, seeds) -> list:
     """The jobs of the sweep: per dt, the nominal run and (sigma > 0) the perturbed ensemble."""
-    from .evaluate import Job, resolve_scenarios, setting_overrides
-
     dts = list(DEFAULT_DTS) if dts is None else dts
     sigma = DEFAULT_SIGMA if sigma is None else sigma
     seeds = list(DEFAULT_SEEDS) if seeds is None else seeds
@@ -167,8 +166,6 @@ def judge(runs: list[dict], trajectories: dict) -> list[dict]:
 def paper_comparisons(runs: list[dict], rows: list[dict]) -> list[dict]:
     """Set 1's C2 against C1 and set 2's P2 against P1, paired by seed, per (dt, perturb); ``rows``
     is :func:`judge`'s output for the same runs."""
-    from .evaluate import compare
-
     out = []
     cells = sorted({(r["dt"], r["perturb"]) for r in runs})
     for dt, perturb in cells:

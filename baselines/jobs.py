@@ -1,0 +1,115 @@
+"""The jobs of an evaluation and the paired comparison of their runs: what ``baselines.evaluate``
+(the harness) and ``baselines.paper_report`` (the paper's claims) both build on. It imports
+neither of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import vs_formation_env as vfe
+from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS, parse_random_name
+
+from .stats import paired_comparison
+
+#: Metrics compared seed by seed against the baseline (lower is better for each).
+COMPARED_METRICS = (
+    "f_obj_integral",
+    "completion_time",
+    "time_off_formation",
+    "trapped_time",
+    "rms_formation_error",
+    "control_effort",
+)
+
+
+class UsageError(Exception):
+    """Bad command-line input: reported on one line, exit code 2."""
+
+
+@dataclass
+class Job:
+    """One (scenario, policy, law, dt, perturbation) cell, run as one batch over its seeds."""
+
+    label: str
+    scenarios: list
+    seeds: list
+    policy_spec: str
+    law: str
+    dt: float
+    perturb: float = 0.0
+    #: makes the policy; default: ``baselines.evaluate.make_policy`` of ``policy_spec``
+    factory: object = None
+    #: envs whose trajectory is recorded (for figures and time-window figures); empty: none
+    record: tuple = (0,)
+
+    @property
+    def key(self) -> tuple:
+        return (self.label, self.policy_spec, self.law, self.dt, self.perturb)
+
+
+def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overrides: dict):
+    """``(label, scenarios, seeds)``: one scenario per seed for a suite, else the one scenario repeated."""
+    kw = dict(overrides)
+    if law is not None:
+        kw["path_law"] = law
+    try:
+        suite = parse_random_name(spec)
+        if suite is not None and suite.seed is None:
+            default = {"test": TEST_SEEDS, "val": VALIDATION_SEEDS}.get(suite.split, range(100))
+            chosen = seeds if seeds is not None else list(default)
+            return spec, [vfe.random_field(suite.level, s, suite.split, **kw) for s in chosen], chosen
+        sc = vfe.get_scenario(spec, **kw)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    chosen = seeds if seeds is not None else [0]
+    return sc.name, [sc] * len(chosen), chosen
+
+
+def setting_overrides(dt: float | None, perturb: float) -> dict:
+    """The scenario fields a protocol setting changes."""
+    kw: dict = {}
+    if dt is not None:
+        kw["dt"] = dt
+    if perturb > 0:
+        kw["init_pos_noise"] = perturb
+        kw["init_heading_noise"] = perturb
+    return kw
+
+
+def compare(policy_runs: list[dict], baseline_runs: list[dict]) -> dict:
+    """Paired statistics of one policy against the baseline over their common seeds (one cell)."""
+    base = {r["seed"]: r["metrics"] for r in baseline_runs}
+    pol = {r["seed"]: r["metrics"] for r in policy_runs}
+    seeds = sorted(set(base) & set(pol))
+    if not seeds:
+        return {}
+
+    def count(ms, test):
+        return sum(1 for s in seeds if test(ms[s]))
+
+    first = policy_runs[0]
+    return {
+        "scenario": first["scenario"],
+        "law": first["law"],
+        "dt": first["dt"],
+        "perturb": first["perturb"],
+        "policy": first["policy"],
+        "baseline": baseline_runs[0]["policy"],
+        "n_seeds": len(seeds),
+        "collision_runs": {
+            "policy": count(pol, lambda m: m["collisions"] > 0),
+            "baseline": count(base, lambda m: m["collisions"] > 0),
+        },
+        "unfinished_runs": {
+            "policy": count(pol, lambda m: not m["completed"]),
+            "baseline": count(base, lambda m: not m["completed"]),
+        },
+        "trapped_robots": {
+            "policy": sum(pol[s]["trapped_robots"] for s in seeds),
+            "baseline": sum(base[s]["trapped_robots"] for s in seeds),
+        },
+        "metrics": {
+            m: paired_comparison([pol[s][m] for s in seeds], [base[s][m] for s in seeds]) for m in COMPARED_METRICS
+        },
+    }
