@@ -723,3 +723,21 @@ def test_the_one_call_step_equals_act_then_observations_bit_for_bit(scenario):
         if te[0] or tr[0]:
             break
     assert k > 100
+
+
+@pytest.mark.parametrize(
+    "old, new, name",
+    [("vector", "sb3_vec_env", "FormationVecEnv"), ("vector_env", "gym_vector_env", "FormationVectorEnv")],
+)
+def test_the_old_module_names_warn_and_give_the_same_classes(old, new, name):
+    """``vs_formation_env.vector`` and ``.vector_env`` stay for a release as aliases of the renamed faces."""
+    import importlib
+    import sys
+
+    sys.modules.pop(f"vs_formation_env.{old}", None)  # an earlier import would not run (and warn) again
+    with pytest.warns(
+        DeprecationWarning, match=rf"vs_formation_env\.{old} is deprecated; import {name} from vs_formation_env\.{new}"
+    ):
+        alias = importlib.import_module(f"vs_formation_env.{old}")
+    assert getattr(alias, name) is getattr(importlib.import_module(f"vs_formation_env.{new}"), name)
+    assert alias.__all__ == [name]
