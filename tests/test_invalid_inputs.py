@@ -92,10 +92,10 @@ def test_row(number, surface, text, message, tmp_path, capsys, monkeypatch):
     elif surface == "gym.step":
         g = gymnasium.make("vs_formation_env/Formation-v0")
         g.reset(seed=0)
-        before = g.unwrapped.par.core.sim.pose.copy()
+        before = g.unwrapped.core.sim.pose.copy()
         with pytest.raises(ValueError) as exc:
             g.step(np.array(value, dtype=float))
-        np.testing.assert_array_equal(g.unwrapped.par.core.sim.pose, before)
+        np.testing.assert_array_equal(g.unwrapped.core.sim.pose, before)
     elif surface == "sim.step":
         sim = vfe.FormationSim(vfe.get_scenario("paper_set1"))
         rec = sim.reset(seed=0)

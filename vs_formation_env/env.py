@@ -13,7 +13,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 from .config import Scenario, all_finite
 from .faces import RESET_OPTIONS as RESET_OPTIONS  # reset()'s keys, named here as before
 from .faces import SingleEnvFace
-from .task import info_values
+from .info import OUTCOME_INFO_KEYS
 
 #: Robot positions in :meth:`FormationParallelEnv.state` are clipped to +-this, m.
 STATE_POS_RANGE = 1000.0
@@ -190,10 +190,11 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
         """Info dicts (see :data:`~vs_formation_env.task.ROBOT_INFO_KEYS`): numbers and fixed-shape
         float arrays only, so that any stack can stack them into tensors; fresh copies, never views
         of the simulator's arrays."""
-        vectors, numbers, team = info_values(rec, self.core.c1.reference, 0)
+        vectors, numbers, team = self.core.info_values(rec, 0)
         vectors, numbers = iter(vectors), iter(numbers)
-        return {
-            a: {
+        out = {}
+        for a, hit in zip(self.possible_agents, rec.collided[0].tolist(), strict=True):
+            info = {
                 "pose": next(vectors),
                 "desired_pose": next(vectors),
                 "reference_pose": next(vectors),
@@ -203,10 +204,11 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
                 "obstacle_clearance": next(numbers),
                 "robot_clearance": next(numbers),
                 "collided": hit,
-                **team,
             }
-            for a, hit in zip(self.possible_agents, rec.collided[0].tolist(), strict=True)
-        }
+            info.update(zip(OUTCOME_INFO_KEYS, numbers, strict=False))  # takes this robot's numbers only
+            info.update(team)
+            out[a] = info
+        return out
 
     def snapshot(self):
         """The env's whole state now, for ``reset(options={"snapshot": ...})`` of this or another env

@@ -11,33 +11,60 @@ calls and so bit for bit the same. Every argument is a named bundle built by its
 * ``weights``: the reward's :class:`~vs_formation_env.reward.RewardWeights`;
 * ``clock``: the episode clock's :class:`~vs_formation_env.clock.ClockArrays`;
 * ``layout``: the observation's :class:`~vs_formation_env.observation.LayoutArgs`;
-* ``record``: the :class:`~vs_formation_env.record.RecordArrays` the step fills.
+* ``record``: the :class:`~vs_formation_env.record.RecordArrays` the step fills, and ``outcome`` the
+  :class:`Outcome` (reward, its terms, the safety cost, the episode's end).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
 
 from ._jit import jit
 from .clock import _clock_kernel
 from .controllers import _c1_kernel, _restamp
 from .observation import _obs_kernel
-from .reward import _reward_kernel
+from .reward import REWARD_TERMS, _reward_kernel, _terms_kernel
 from .sim import _step_kernel
 
 
+class Outcome(NamedTuple):
+    """What a control step gives the learner, as one bundle the kernels fill."""
+
+    rewards: np.ndarray  #: (B, N) each robot's reward (``reward.py``)
+    terminated: np.ndarray  #: (B,) bool
+    truncated: np.ndarray  #: (B,) bool
+    terms: np.ndarray  #: (B, N, len(REWARD_TERMS)) the reward's terms by name
+    cost: np.ndarray  #: (B, N) the safety cost, 1.0 or 0.0
+
+    @staticmethod
+    def empty(n_envs: int, n_robots: int) -> Outcome:
+        """Uninitialised arrays for B envs of N robots."""
+        B, N = n_envs, n_robots
+        return Outcome(
+            np.empty((B, N)),
+            np.empty(B, dtype=np.bool_),
+            np.empty(B, dtype=np.bool_),
+            np.empty((B, N, len(REWARD_TERMS))),
+            np.empty((B, N)),
+        )
+
+
 @jit
-def _outcome_kernel(record, params, weights, clock, rewards, terminated, truncated):
-    """The reward (:func:`~vs_formation_env.reward._reward_kernel`) then the episode clock
-    (:func:`~vs_formation_env.clock._clock_kernel`) of the step whose record is ``record``, in one
-    call from Python."""
-    _reward_kernel(record, params, weights, rewards)
-    _clock_kernel(record, clock, terminated, truncated)
+def _outcome_kernel(record, params, weights, clock, outcome):
+    """The reward and its terms (:mod:`~vs_formation_env.reward`) then the episode clock
+    (:func:`~vs_formation_env.clock._clock_kernel`) of the step whose record is ``record``, into
+    ``outcome`` (an :class:`Outcome`), in one call from Python."""
+    _reward_kernel(record, params, weights, outcome.rewards)
+    _terms_kernel(record, params, weights, outcome.terms, outcome.cost)
+    _clock_kernel(record, clock, outcome.terminated, outcome.truncated)
 
 
 @jit
 def _act_observe_kernel(
-    state, epochs, c1_arrays, weights, clock, layout, active, action, old_team, record,
-    rewards, terminated, truncated, obs,
-):  # fmt: skip
+    state, epochs, c1_arrays, weights, clock, layout, active, action, old_team, record, outcome, obs
+):
     """One control step of the serial kernels, in the order of ``FormationCore.act`` then
     ``observations``: the simulator's step, C1 on the new state, the reward and the episode clock,
     the observations. First what stays from step to step (``FormationCore._kernel_plan``), then
@@ -46,5 +73,5 @@ def _act_observe_kernel(
     count = _restamp(epochs, record.steps, c1_arrays.stamp, c1_arrays.ids)
     if count:
         _c1_kernel(c1_arrays.ids[:count], record.pose, record.robot, state.params, c1_arrays)
-    _outcome_kernel(record, state.params, weights, clock, rewards, terminated, truncated)
+    _outcome_kernel(record, state.params, weights, clock, outcome)
     _obs_kernel(record, state, c1_arrays.reference, c1_arrays.action, layout, obs)

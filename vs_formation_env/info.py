@@ -20,6 +20,7 @@ from .record import (
     R_XI_TH,
     R_XI_X,
     REF_X,
+    REWARD_TERMS,
     T_AT_END,
     T_F,
     T_FOBJ,
@@ -34,7 +35,11 @@ from .record import (
 #: (x_di, y_di, theta_di of eq. 17), ``reference_pose`` (C1's replanned reference, eq. 26),
 #: ``formation_error`` (xi of eq. 19), each ``(3,)``; ``gamma`` (Gamma_i, eq. 7),
 #: ``tracking_term`` (e_i of F_obj, eq. 39), the clearances to the nearest obstacle disc and
-#: robot (``inf`` when there is nothing to be clear of), ``collided``.
+#: robot (``inf`` when there is nothing to be clear of), ``collided``; the reward's terms of the
+#: step by name, ``reward_tracking``, ``reward_gamma``, ``reward_progress``, ``reward_collision``
+#: (:data:`~vs_formation_env.reward.REWARD_TERMS`; they sum to the reward), and ``cost``, the
+#: safety cost of constrained RL (1.0 at a step in which the robot collided or ends within the
+#: shield clearance of a collision, else 0.0).
 ROBOT_INFO_KEYS = (
     "pose",
     "desired_pose",
@@ -45,7 +50,14 @@ ROBOT_INFO_KEYS = (
     "obstacle_clearance",
     "robot_clearance",
     "collided",
+    *(f"reward_{name}" for name in REWARD_TERMS),
+    "cost",
 )
+#: The last of :data:`ROBOT_INFO_KEYS`: the outcome of the step for each robot.
+OUTCOME_INFO_KEYS = ROBOT_INFO_KEYS[ROBOT_INFO_KEYS.index("collided") + 1 :]
+#: The per-robot numbers of :func:`info_values`, in order.
+NUMBER_KEYS = ("gamma", "tracking_term", "obstacle_clearance", "robot_clearance", *OUTCOME_INFO_KEYS)
+_PER_ROBOT = len(NUMBER_KEYS)
 #: The team's info entries (the same for every robot): F_obj, V and F of eq. 39 (unclipped), the
 #: path parameter s, its rate s', the time t, and whether s has reached the path's end.
 TEAM_INFO_KEYS = ("team_f_obj", "team_V", "team_F", "team_s", "team_sdot", "team_t", "team_at_end")
@@ -54,39 +66,45 @@ _team_columns = operator.itemgetter(*_TEAM_COLUMNS)  # a record row's values of 
 _TEAM_COLUMN_INDEX = np.array(_TEAM_COLUMNS, dtype=np.int64)  # the same, for a kernel
 
 
-def info_values(rec: StepRecord, reference: np.ndarray, b: int) -> tuple[list, list, dict]:
+def info_values(rec: StepRecord, reference: np.ndarray, terms: np.ndarray, cost: np.ndarray, b: int) -> tuple:
     """Env ``b``'s info entries for a one-env face, from one compiled copy of the record's columns
     (cheaper than picking the entries out of the record one by one):
 
     * the ``(3,)`` vectors, robot by robot: ``pose``, ``desired_pose``, ``reference_pose``,
       ``formation_error`` of robot 0, then of robot 1, ... (rows of one fresh array);
-    * the numbers, robot by robot: ``gamma``, ``tracking_term``, ``obstacle_clearance``,
-      ``robot_clearance``;
+    * the numbers, robot by robot: :data:`NUMBER_KEYS`;
     * the team entries (:func:`team_info`).
+
+    :param reference: ``(B, N, 5)`` C1's reference; ``terms``, ``cost``: the reward's terms
+        ``(B, N, len(REWARD_TERMS))`` and the safety cost ``(B, N)`` of the step.
     """
-    n = rec.pose.shape[1]
-    vectors, numbers = np.empty((4 * n, 3)), np.empty(4 * n + len(_TEAM_COLUMNS) + 1)
-    _info_kernel(rec.pose, rec.robot, reference, rec.team, rec.t, _TEAM_COLUMN_INDEX, b, vectors, numbers)
+    n, k = rec.pose.shape[1], _PER_ROBOT
+    vectors, numbers = np.empty((4 * n, 3)), np.empty(k * n + len(_TEAM_COLUMNS) + 1)
+    _info_kernel(rec.arrays(), reference, terms, cost, _TEAM_COLUMN_INDEX, b, vectors, numbers)
     numbers = numbers.tolist()
-    return list(vectors), numbers[: 4 * n], _team_entries(numbers[4 * n :], rec.team.item(b, T_AT_END) != 0.0)
+    return list(vectors), numbers[: k * n], _team_entries(numbers[k * n :], rec.team.item(b, T_AT_END) != 0.0)
 
 
 @jit
-def _info_kernel(pose, robot, reference, team, t, team_columns, b, vectors, numbers):
-    n = pose.shape[1]
+def _info_kernel(record, reference, terms, cost, team_columns, b, vectors, numbers):
+    pose, robot, team = record.pose, record.robot, record.team
+    n, k, n_terms = pose.shape[1], 5 + terms.shape[2], terms.shape[2]
     for i in range(n):
-        for k in range(3):
-            vectors[4 * i, k] = pose[b, i, k]
-            vectors[4 * i + 1, k] = robot[b, i, R_XD + k]
-            vectors[4 * i + 2, k] = reference[b, i, REF_X + k]
-            vectors[4 * i + 3, k] = robot[b, i, R_XI_X + k]
-        numbers[4 * i] = robot[b, i, R_GAMMA_OBS] + robot[b, i, R_GAMMA_ROB]
-        numbers[4 * i + 1] = robot[b, i, R_E]
-        numbers[4 * i + 2] = robot[b, i, R_CLEAR_OBS]
-        numbers[4 * i + 3] = robot[b, i, R_CLEAR_ROB]
+        for c in range(3):
+            vectors[4 * i, c] = pose[b, i, c]
+            vectors[4 * i + 1, c] = robot[b, i, R_XD + c]
+            vectors[4 * i + 2, c] = reference[b, i, REF_X + c]
+            vectors[4 * i + 3, c] = robot[b, i, R_XI_X + c]
+        numbers[k * i] = robot[b, i, R_GAMMA_OBS] + robot[b, i, R_GAMMA_ROB]
+        numbers[k * i + 1] = robot[b, i, R_E]
+        numbers[k * i + 2] = robot[b, i, R_CLEAR_OBS]
+        numbers[k * i + 3] = robot[b, i, R_CLEAR_ROB]
+        for q in range(n_terms):
+            numbers[k * i + 4 + q] = terms[b, i, q]
+        numbers[k * i + 4 + n_terms] = cost[b, i]
     for c in range(team_columns.size):
-        numbers[4 * n + c] = team[b, team_columns[c]]
-    numbers[4 * n + team_columns.size] = t[b]
+        numbers[k * n + c] = team[b, team_columns[c]]
+    numbers[k * n + team_columns.size] = record.t[b]
 
 
 def _team_entries(values: list, at_end: bool) -> dict:
@@ -101,12 +119,15 @@ def team_info(rec: StepRecord, b: int) -> dict:
     return _team_entries([*_team_columns(row), rec.t.item(b)], row[T_AT_END] != 0.0)
 
 
-def batch_info(rec: StepRecord, reference: np.ndarray, b: int | None = None) -> dict:
+def batch_info(
+    rec: StepRecord, reference: np.ndarray, terms: np.ndarray, cost: np.ndarray, b: int | None = None
+) -> dict:
     """Every env's info entries (:data:`ROBOT_INFO_KEYS` shaped ``(B, N, ...)``,
     :data:`TEAM_INFO_KEYS` shaped ``(B,)``), fresh arrays, for the batched faces; with ``b``,
     env ``b``'s alone (robot entries ``(N, ...)``, team entries as Python numbers).
 
-    :param reference: ``(B, N, 5)`` C1's reference, columns ``REF_*``."""
+    :param reference: ``(B, N, 5)`` C1's reference, columns ``REF_*``; ``terms``, ``cost``: as
+        in :func:`info_values`."""
     at = slice(None) if b is None else b
     robot, ref = rec.robot[at], reference[at]
     out = {
@@ -120,6 +141,9 @@ def batch_info(rec: StepRecord, reference: np.ndarray, b: int | None = None) -> 
         "robot_clearance": robot[..., R_CLEAR_ROB].copy(),
         "collided": rec.collided[at].copy(),
     }
+    for q, name in enumerate(REWARD_TERMS):
+        out[f"reward_{name}"] = terms[at][..., q].copy()
+    out["cost"] = cost[at].copy()
     if b is not None:
         out.update(team_info(rec, b))
         return out

@@ -28,7 +28,15 @@ from the obstacles is positive; other robots do not hold).
 ``unconverged_robots``     robots far for the last ``settle_window`` s of the run and not trapped
 ``control_effort``         ``sum_k sum_i (v_i^2 + w_i^2) dt`` of the applied (saturated) actions
 ``duration``               simulated time, s
+``return``                 the team's episode return: the env's reward summed over steps and robots
+``return_<term>``          its terms by name (``tracking``, ``gamma``, ``progress``, ``collision``)
+``episode_cost``           the safety cost summed over steps and robots (robot-steps in collision or
+                           within the shield clearance)
 ========================== =================================================================
+
+The reward metrics are those of the reward the run was scored with: the env options of a face or a
+learned policy, or the default ``EnvOptions`` for the scripted policies (``rollout``); ``None``
+when the run was folded in without its reward.
 
 **Trapped.** Robot i is trapped at step k when, over the window of the last
 ``trap_window`` seconds, it was far at every step, it was held for at least
@@ -52,7 +60,7 @@ import math
 
 import numpy as np
 
-from .record import StepRecord
+from .record import REWARD_TERMS, StepRecord
 
 METRIC_NAMES = (
     "f_obj_integral",
@@ -75,6 +83,9 @@ METRIC_NAMES = (
     "unconverged_robots",
     "control_effort",
     "duration",
+    "return",
+    *(f"return_{name}" for name in REWARD_TERMS),
+    "episode_cost",
 )
 
 
@@ -111,6 +122,9 @@ class EpisodeMetrics:
         self._in_collision = np.zeros((B, N), dtype=bool)
         self._far_for = np.zeros((B, N))
         self._completion = np.zeros(B)
+        self._return = np.zeros((B, len(REWARD_TERMS)))  # the reward's terms, summed over steps and robots
+        self._cost = np.zeros(B)
+        self._scored = np.zeros(B, dtype=bool)  # the reward was folded in
         # the trapped test: per-robot distance and cumulative held steps, in a ring over the window
         self._steps = np.zeros(B, dtype=np.int64)
         self._held_cum = np.zeros((B, N), dtype=np.int64)
@@ -133,6 +147,9 @@ class EpisodeMetrics:
         self._clear_rob[ids] = np.inf
         self._s[ids] = 0.0
         self._collisions[ids] = 0
+        self._return[ids] = 0.0
+        self._cost[ids] = 0.0
+        self._scored[ids] = False
         self._far_for[ids] = 0.0
         self._completion[ids] = np.nan
         self._in_collision[ids] = False
@@ -161,9 +178,14 @@ class EpisodeMetrics:
         """``(B, N)`` whether each robot is trapped now (the definition above), a copy."""
         return self._trapped.copy()
 
-    def update(self, record: StepRecord, dt, env_ids=None) -> None:
-        """Fold in the record after a step of ``dt`` seconds (scalar or ``(B,)``)."""
+    def update(self, record: StepRecord, dt, env_ids=None, terms=None, cost=None) -> None:
+        """Fold in the record after a step of ``dt`` seconds (scalar or ``(B,)``), and with ``terms``
+        ``(B, N, len(REWARD_TERMS))`` and ``cost`` ``(B, N)`` the step's reward terms and safety cost."""
         ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        if terms is not None:
+            self._return[ids] += terms[ids].sum(axis=1)
+            self._cost[ids] += cost[ids].sum(axis=1)
+            self._scored[ids] = True
         dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), (self.n_envs,))[ids]
         f = record.f_obj[ids]
         self._sum["f_int"][ids] += f * dt
@@ -255,5 +277,10 @@ class EpisodeMetrics:
             "control_effort": float(self._sum["effort"][b]),
             "duration": duration,
         }
+        scored = bool(self._scored[b])
+        out["return"] = float(self._return[b].sum()) if scored else None
+        for k, name in enumerate(REWARD_TERMS):
+            out[f"return_{name}"] = float(self._return[b, k]) if scored else None
+        out["episode_cost"] = float(self._cost[b]) if scored else None
         # a value that overflowed is reported as None (null in JSON), like an undefined one
         return {k: finite(v) if isinstance(v, float) else v for k, v in out.items()}

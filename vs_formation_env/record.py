@@ -94,6 +94,9 @@ REF_X, REF_Y, REF_TH, REF_V, REF_W = range(5)
 N_REF_COLS = 5
 # fmt: on
 
+#: The reward's terms, the columns of the ``(B, N, len(REWARD_TERMS))`` terms arrays (``reward.py``).
+REWARD_TERMS = ("tracking", "gamma", "progress", "collision")
+
 
 class RecordArrays(NamedTuple):
     """The arrays of one :class:`StepRecord`, as one bundle for the kernels (the step kernel fills

@@ -15,6 +15,8 @@ import numpy as np
 
 from .clock import EpisodeClock
 from .metrics import EpisodeMetrics
+from .options import EnvOptions
+from .reward import RewardWeights, reward_terms
 from .sim import FormationSim
 
 
@@ -63,6 +65,7 @@ def rollout(
     stop_on_collision: bool = False,
     record_trajectory: bool | Sequence[int] = False,
     progress=None,
+    options: EnvOptions | None = None,
 ):
     """Reset ``sim`` and ``policy``, run every env to its episode end.
 
@@ -70,9 +73,12 @@ def rollout(
     :param record_trajectory: True records every env's trajectory, a sequence of env
         indices only theirs (memory grows with what is recorded), False none.
     :param progress: optional callable ``(t_max_done, t_max_total)`` for a progress bar.
+    :param options: the env options whose reward scores the runs (the ``return`` metrics);
+        default ``EnvOptions()``.
     :returns: ``(metrics, trajectory)``: a list of B metric dicts and a
         :class:`Trajectory` (or ``None``). Envs that finish early stop accruing metrics.
     """
+    weights = RewardWeights.of(options if options is not None else EnvOptions())
     rec = sim.reset(seed=seed)
     policy.reset(sim)
     metrics = EpisodeMetrics(sim.n_envs, sim.n_robots)
@@ -90,7 +96,8 @@ def rollout(
     horizon = max(sc.episode_time_limit for sc in sim.scenarios)
     while running.any():
         rec = sim.step(policy.act(sim))
-        metrics.update(rec, sim.dt, np.flatnonzero(running))
+        terms, cost = reward_terms(rec, sim.params, weights)
+        metrics.update(rec, sim.dt, np.flatnonzero(running), terms, cost)
         if traj is not None:
             traj.add(rec, metrics.trapped)
         terminated, truncated = clock.update(rec)

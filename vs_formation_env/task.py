@@ -24,12 +24,12 @@ import numpy as np
 from . import _jit
 from .clock import EpisodeClock
 from .controllers import C1Policy
-from .fused import _act_observe_kernel, _outcome_kernel
+from .fused import Outcome, _act_observe_kernel, _outcome_kernel
 from .info import ROBOT_INFO_KEYS, TEAM_INFO_KEYS, batch_info, info_values, team_info
 from .observation import build_observations
 from .options import ACTION_MODES, OPTION_NAMES, OPTION_RANGES, EnvOptions, split_overrides
-from .record import P_INFLATE, StepRecord
-from .reward import RewardWeights, _reward_kernel
+from .record import REWARD_TERMS, StepRecord
+from .reward import RewardWeights, _near_kernel, _reward_kernel
 from .sim import FormationSim, check_actions
 from .snapshot import Snapshot, check_snapshot, fit_of
 
@@ -78,13 +78,17 @@ class FormationCore:
         self.c1 = C1Policy(options.c1_gains)
         self.layout = options.layout
         self.clock = EpisodeClock(self.sim, options.terminate_on_collision, options.max_steps)
-        self.weights = RewardWeights(
-            float(options.tracking_weight),
-            float(options.gamma_cap),
-            float(options.progress_weight),
-            float(options.collision_penalty),
-        )
+        self.weights = RewardWeights.of(options)
         self._plan = None  # see _kernel_plan
+        # the reward's terms and the safety cost of the last face step (see outcome)
+        self.terms, self.cost = np.zeros((0, 0, len(REWARD_TERMS))), np.zeros((0, 0))
+
+    def __getstate__(self) -> dict:
+        """Pickled without the kernel plan: it holds a compiled function, and it is rebuilt at the
+        next step from the arrays (which the unpickled simulator and C1 hold anew)."""
+        state = self.__dict__.copy()
+        state["_plan"] = None
+        return state
 
     def reset(self, seed=None, env_ids=None, poses=None) -> StepRecord:
         """Reset the simulator's envs (see :meth:`FormationSim.reset`), then C1 and the clock on them."""
@@ -115,6 +119,7 @@ class FormationCore:
         self.clock.reset(rec, ids)
         self.clock.reached_at[ids] = [x.reached_at for x in snapshots]
         self.base = self.c1.act(self.sim)
+        self._start_outcome(ids)
         return rec
 
     def sync(self, env_ids=None) -> None:
@@ -122,6 +127,23 @@ class FormationCore:
         self.c1.reset(self.sim, env_ids)
         self.clock.reset(self.sim.record, env_ids)
         self.base = self.c1.act(self.sim)
+        self._start_outcome(env_ids)
+
+    def _start_outcome(self, env_ids=None) -> None:
+        """The reward's terms (zero: no step yet) and the safety cost of envs that start afresh."""
+        B, N = self.sim.n_envs, self.sim.n_robots
+        if self.terms.shape[:2] != (B, N):
+            self.terms, self.cost = np.zeros((B, N, len(REWARD_TERMS))), np.zeros((B, N))
+        ids = slice(None) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        self.terms[ids] = 0.0  # the arrays are fresh after every step: no one else holds them
+        rec = self.sim.record
+        self.cost[ids] = (self._near(self.options.shield_clearance) | rec.collided)[ids]
+
+    def _near(self, clearance: float) -> np.ndarray:
+        """``(B, N)`` True where robot i is within ``clearance`` of a collision (``reward._near``)."""
+        out = np.empty((self.sim.n_envs, self.sim.n_robots), dtype=np.bool_)
+        _near_kernel(self.sim.record.robot, self.sim.params, clearance, out)
+        return out
 
     def refresh(self) -> None:
         """Follow a step that someone else applied to the simulator."""
@@ -151,10 +173,7 @@ class FormationCore:
 
     def shielded(self) -> np.ndarray:
         """``(B, N)`` True where the shield hands robot i to C1 (see ``EnvOptions.shield_clearance``)."""
-        rec = self.sim.record
-        inflate = self.sim.params[:, None, P_INFLATE]  # the body model's growth of every radius
-        clearance = np.minimum(rec.obstacle_clearance, rec.robot_clearance) - inflate
-        return clearance < self.options.shield_clearance
+        return self._near(self.options.shield_clearance)
 
     def step(self, physical: np.ndarray, active=None, *, checked: bool = False) -> StepRecord:
         """Step the simulator under ``(B, N, 2)`` physical actions (envs of the mask ``active`` only);
@@ -179,9 +198,10 @@ class FormationCore:
         action = check_actions(action, self.sim.n_envs, self.sim.n_robots)  # before the mode broadcasts it
         if active is None and self.options.decision_period == 1:  # the common case, without the masks
             rec = self.step(self.to_physical(action), checked=True)  # finite: made of a checked action
+            out = (rec, *self.outcome(rec))
             if metrics is not None:
-                metrics.update(rec, self.sim.dt)
-            return (rec, *self.outcome(rec))
+                metrics.update(rec, self.sim.dt, None, self.terms, self.cost)
+            return out
         running = np.ones(self.sim.n_envs, dtype=np.bool_) if active is None else np.array(active, dtype=np.bool_)
         terminated = np.zeros(self.sim.n_envs, dtype=np.bool_)
         truncated = np.zeros(self.sim.n_envs, dtype=np.bool_)
@@ -194,15 +214,20 @@ class FormationCore:
             rewards, te, tr = self.outcome(rec)
             if total is None:
                 total = np.where(running[:, None], rewards, 0.0) if active is not None else rewards
+                terms = np.where(running[:, None, None], self.terms, 0.0)
+                cost = np.where(running[:, None], self.cost, 0.0)
             else:
                 total[running] += rewards[running]
+                terms[running] += self.terms[running]
+                cost[running] = np.maximum(cost[running], self.cost[running])
             if metrics is not None:
-                metrics.update(rec, self.sim.dt, np.flatnonzero(running))
+                metrics.update(rec, self.sim.dt, np.flatnonzero(running), self.terms, self.cost)
             terminated |= te & running
             truncated |= tr & running
             running &= ~(te | tr)
             if not running.any():
                 break
+        self.terms, self.cost = terms, cost  # of the whole decision
         return rec, total, terminated, truncated
 
     def act_observe(self, action: np.ndarray, metrics=None, *, checked: bool = False) -> tuple:
@@ -221,18 +246,19 @@ class FormationCore:
             action = check_actions(action, sim.n_envs, sim.n_robots)
         mask, physical, old_team, out = sim.step_inputs(self.to_physical(action), checked=True)
         B, N = sim.n_envs, sim.n_robots
-        rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
+        outcome = Outcome.empty(B, N)
         obs = np.empty((B, N, self.layout.size), dtype=np.float32)
-        args = (*self._kernel_plan(), mask, physical, old_team, out, rewards, terminated, truncated, obs)
+        args = (*self._kernel_plan(), mask, physical, old_team, out, outcome, obs)
         plan = self._plan
         if plan[3] is None:  # the compiled function for these argument types, bound once per plan
             plan[3] = _jit.entry_point(_act_observe_kernel, args)
         plan[3](*args)
         rec = sim.commit(out)
         self.base = self.c1.latest()
+        self.terms, self.cost = outcome.terms, outcome.cost
         if metrics is not None:
-            metrics.update(rec, sim.dt)
-        return rec, rewards, terminated, truncated, obs
+            metrics.update(rec, sim.dt, None, self.terms, self.cost)
+        return rec, outcome.rewards, outcome.terminated, outcome.truncated, obs
 
     def _kernel_plan(self) -> tuple:
         """The arguments of :func:`~vs_formation_env.fused._act_observe_kernel` that are the same at
@@ -254,15 +280,19 @@ class FormationCore:
     def batch_info(self, rec: StepRecord, b: int | None = None) -> dict[str, Any]:
         """Every env's info entries (see :func:`~vs_formation_env.info.batch_info`) of the state of
         ``rec``, with this core's C1 reference."""
-        return batch_info(rec, self.c1.reference, b)
+        return batch_info(rec, self.c1.reference, self.terms, self.cost, b)
+
+    def info_values(self, rec: StepRecord, b: int) -> tuple:
+        """Env ``b``'s info entries for a one-env face (see :func:`~vs_formation_env.info.info_values`)."""
+        return info_values(rec, self.c1.reference, self.terms, self.cost, b)
 
     def outcome(self, rec: StepRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(rewards (B, N), terminated (B,), truncated (B,))`` of the step that produced ``rec``:
         :meth:`rewards` and ``clock.update`` in one compiled call (one face step makes one)."""
-        B, N = rec.collided.shape
-        rewards, terminated, truncated = np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_)
-        _outcome_kernel(rec.arrays(), self.sim.params, self.weights, self.clock.arrays, rewards, terminated, truncated)
-        return rewards, terminated, truncated
+        outcome = Outcome.empty(*rec.collided.shape)
+        _outcome_kernel(rec.arrays(), self.sim.params, self.weights, self.clock.arrays, outcome)
+        self.terms, self.cost = outcome.terms, outcome.cost
+        return outcome.rewards, outcome.terminated, outcome.truncated
 
     def rewards(self, rec: StepRecord) -> np.ndarray:
         """``(B, N)`` rewards of the step that produced ``rec`` (see :mod:`.reward`)."""
