@@ -246,9 +246,8 @@ def _neighbour(o, at, c, s, ox, oy, r, R, gamma_cap):
 
 
 @jit
-def _own_terms(o, off, record, params, reference, b, i, c, s, x, y, th):
+def _own_terms(o, off, robot, team, params, reference, last_action, b, i, c, s, x, y, th):
     """The robot's own entries: formation and reference errors, velocities, last action, progress."""
-    robot, team, last_action = record.robot, record.team, record.action
     vmax, wmax = params[b, P_VMAX], params[b, P_WMAX]
     at = off[_FORM]
     o[at] = _clip(robot[b, i, R_XI_X], POS_RANGE)
@@ -276,7 +275,7 @@ def _obs_kernel(record, state, reference, c1_action, layout, out):
     :class:`~vs_formation_env.record.RecordArrays`) into ``out``, with the simulator's obstacle
     table, noise keys and parameters from ``state`` (a :class:`~vs_formation_env.sim.SimArrays`),
     C1's ``reference`` and ``c1_action``, at the places of ``layout`` (:class:`LayoutArgs`)."""
-    pose, rec, steps = record.pose, record.robot, record.steps
+    pose, robot, team, steps, last_action = record.pose, record.robot, record.team, record.steps, record.action
     params, obst, nobst, keys = state.params, state.obst, state.nobst, state.keys
     off, k_obs, k_rob, gamma_cap = layout.offsets, layout.k_obstacles, layout.k_robots, layout.gamma_cap
     B, n = pose.shape[0], pose.shape[1]
@@ -288,7 +287,7 @@ def _obs_kernel(record, state, reference, c1_action, layout, out):
             o = out[b, i]
             x, y, th = pose[b, i, X], pose[b, i, Y], pose[b, i, TH]
             c, s = math.cos(th), math.sin(th)
-            _own_terms(o, off, record, params, reference, b, i, c, s, x, y, th)
+            _own_terms(o, off, robot, team, params, reference, last_action, b, i, c, s, x, y, th)
             # K nearest obstacles, then K nearest other robots, by centre distance; what is out of
             # the sensing range is an empty slot, what is in it is seen with the env's noise
             at, m, d2 = off[_OBST], -1, -1.0
@@ -345,7 +344,7 @@ def _obs_kernel(record, state, reference, c1_action, layout, out):
                 else:
                     o[at : at + NEIGHBOUR_SIZE] = 0.0
                 if off[_RFAIL] >= 0:
-                    o[off[_RFAIL] + q] = rec[b, j, R_FAILED] if seen else 0.0
+                    o[off[_RFAIL] + q] = robot[b, j, R_FAILED] if seen else 0.0
                 at += NEIGHBOUR_SIZE
             if off[_C1] >= 0:
                 o[off[_C1]] = _clip(c1_action[b, i, 0], params[b, P_VMAX])

@@ -279,18 +279,19 @@ def _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, 
 
 
 @jit
-def _evaluate_env(b, t, step, state, record):
-    """Fill ``record.robot[b]`` and ``record.team[b]`` for the state of env ``b`` of ``state`` (a
-    :class:`SimArrays`) at time ``t``, control step ``step``.
+def _evaluate_env(b, t, step, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, robot, team):
+    """Fill ``robot[b]`` and ``team[b]`` (of a record) for the state of env ``b`` at time ``t``,
+    control step ``step``; the other arguments are the :class:`SimArrays` fields of those names
+    (``s_arr``: ``s``). Plain arrays, not the bundle: this runs at every substep of every env, and
+    each array read out of a bundle in compiled code costs a reference count.
 
     A failed robot (``t >= fail_t[b, i]``) keeps its place-holder, and stays an obstacle for the
     others, but its own terms leave V (eq. 14), F and F_obj (eq. 39)."""
-    pose, obst, nobst, robot, team = state.pose, state.obst, state.nobst, record.robot, record.team
-    p = state.params[b]
-    s = state.s[b]
+    p = params[b]
+    s = s_arr[b]
     if p[P_MOVING] != 0.0:
-        _move_obstacles(b, t, state.motion, obst, nobst)
-    x0, y0, xs, ys, xss, yss, xsss, ysss = path_eval(state.tab[b], state.nseg[b], s)
+        _move_obstacles(b, t, motion, obst, nobst)
+    x0, y0, xs, ys, xss, yss, xsss, ysss = path_eval(tab[b], nseg[b], s)
     th0, th0_s, th0_ss = centre_frame(xs, ys, xss, yss, xsss, ysss)
     n = pose.shape[1]
     _clear_robot_terms(b, n, robot)
@@ -300,15 +301,15 @@ def _evaluate_env(b, t, step, state, record):
     sum_e = 0.0
     for i in range(n):
         g_obs = _obstacle_terms(b, i, pose, obst, nobst, p, robot)
-        v_i, e_i = _formation_terms(b, i, pose, state.offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, robot)
-        failed = _has_failed(p, state.fail_t, b, i, t)
+        v_i, e_i = _formation_terms(b, i, pose, offsets, x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, robot)
+        failed = _has_failed(p, fail_t, b, i, t)
         robot[b, i, R_FAILED] = 1.0 if failed else 0.0
         if not failed:
             F += g_obs + robot[b, i, R_GAMMA_ROB]
             V += v_i
             sum_e += e_i
     if p[P_C1_SENSED] != 0.0:
-        _sensed_gradient(b, step, pose, obst, nobst, state.keys, p, robot)
+        _sensed_gradient(b, step, pose, obst, nobst, keys, p, robot)
     at_end = s >= p[P_S_END]
     team[b, T_AT_END] = 1.0 if at_end else 0.0
     if at_end:
@@ -326,10 +327,13 @@ def _evaluate_env(b, t, step, state, record):
 @jit_parallel
 def _evaluate_kernel(ids, state, record):
     """:func:`_evaluate_env` for the envs ``ids`` at their present time and step."""
-    t, steps = state.t, state.steps  # locals before the loop (see _step_kernel)
+    pose, s_arr, t, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, _, _ = state
+    robot, team = record.robot, record.team  # locals before the loop (see _step_kernel)
     for q in prange(ids.shape[0]):
         b = ids[q]
-        _evaluate_env(b, t[b], steps[b], state, record)
+        _evaluate_env(
+            b, t[b], steps[b], pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, robot, team
+        )
 
 
 @jit
@@ -369,8 +373,7 @@ def _step_kernel(state, active, action, old_team, record):
         for the envs of ``active`` (the caller copies the others' rows)."""
     # every field as a local before the loop: numba's parfor loses a write made through a named
     # tuple's attribute inside a prange body (record.t[b] = ...), one made through a local keeps it
-    pose, s_arr, t_arr, steps, applied = state.pose, state.s, state.t, state.steps, state.last_action
-    params, fail_t, keys, queue = state.params, state.fail_t, state.keys, state.queue
+    pose, s_arr, t_arr, steps, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, queue, applied = state
     robot, team, collided = record.robot, record.team, record.collided
     out_pose, out_action, out_t, out_steps = record.pose, record.action, record.t, record.steps
     B, n = pose.shape[0], pose.shape[1]
@@ -392,7 +395,24 @@ def _step_kernel(state, active, action, old_team, record):
         sdot = old_team[b, T_SDOT]
         for sub in range(nsub):
             if sub > 0:
-                _evaluate_env(b, t0 + sub * h, step, state, record)
+                _evaluate_env(
+                    b,
+                    t0 + sub * h,
+                    step,
+                    pose,
+                    s_arr,
+                    tab,
+                    nseg,
+                    offsets,
+                    obst,
+                    nobst,
+                    motion,
+                    fail_t,
+                    keys,
+                    params,
+                    robot,
+                    team,
+                )
                 sdot = team[b, T_SDOT]
                 for i in range(n):
                     collided[b, i] = collided[b, i] or robot[b, i, R_COLLIDED] != 0.0
@@ -403,7 +423,24 @@ def _step_kernel(state, active, action, old_team, record):
             if s_new >= p[P_S_END] - S_END_TOL * p[P_S_END]:  # absorb the round-off of summing h
                 s_new = p[P_S_END]
             s_arr[b] = max(s_new, 0.0)
-        _evaluate_env(b, t0 + p[P_DT], step, state, record)
+        _evaluate_env(
+            b,
+            t0 + p[P_DT],
+            step,
+            pose,
+            s_arr,
+            tab,
+            nseg,
+            offsets,
+            obst,
+            nobst,
+            motion,
+            fail_t,
+            keys,
+            params,
+            robot,
+            team,
+        )
         t_arr[b] += p[P_DT]
         steps[b] += 1
         out_t[b], out_steps[b] = t_arr[b], steps[b]
