@@ -110,3 +110,65 @@ def test_readme_observation_table_is_the_layout():
     readme = {(idx, name) for idx, name, _, _ in rows}
     layout = {(idx, name) for idx, name, _, _ in ObsLayout(include_c1_action=True, dynamics=True).table()}
     assert readme == layout, f"README only: {readme - layout}; layout only: {layout - readme}"
+
+
+def kernels_of(path: pathlib.Path) -> list[ast.FunctionDef]:
+    """The functions of a module compiled by ``_jit.jit`` or ``_jit.jit_parallel``."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.FunctionDef):
+            names = {getattr(d, "id", getattr(d, "attr", None)) for d in node.decorator_list}
+            if names & {"jit", "jit_parallel"}:
+                out.append(node)
+    return out
+
+
+MAX_KERNEL_PARAMETERS = 16
+
+
+def test_no_kernel_takes_more_than_16_parameters():
+    """Kernels take named bundles (``SimArrays``, ``RecordArrays``, ``C1Arrays``, ...), not long
+    positional lists."""
+    found = [(p.name, k.name, len(k.args.args)) for p in PACKAGE.glob("*.py") for k in kernels_of(p)]
+    assert len(found) > 30  # the scan sees the kernels
+    wide = [f"{m}:{k} takes {n}" for m, k, n in found if n > MAX_KERNEL_PARAMETERS]
+    assert not wide, "\n".join(wide)
+
+
+def _writes_through_an_attribute_in_prange(kernel: ast.FunctionDef) -> list[int]:
+    """Lines where the body of a ``prange`` loop assigns to an item of an attribute
+    (``record.t[b] = ...``): numba's parfor loses such a write (a local alias keeps it)."""
+    lines = []
+    for loop in ast.walk(kernel):
+        is_prange = isinstance(loop, ast.For) and getattr(getattr(loop.iter, "func", None), "id", "") == "prange"
+        if not is_prange:
+            continue
+        for node in ast.walk(loop):
+            targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
+            for target in targets:
+                for t in target.elts if isinstance(target, ast.Tuple) else [target]:
+                    if isinstance(t, ast.Subscript) and isinstance(t.value, ast.Attribute):
+                        lines.append(node.lineno)
+    return lines
+
+
+def test_parallel_kernels_write_through_locals_only():
+    bad = [
+        f"{p.name}:{line} ({k.name})"
+        for p in PACKAGE.glob("*.py")
+        for k in kernels_of(p)
+        for line in _writes_through_an_attribute_in_prange(k)
+    ]
+    assert not bad, "unpack the bundle into locals before the prange loop:\n" + "\n".join(bad)
+
+
+def test_the_prange_rule_catches_an_attribute_write(tmp_path):
+    fake = tmp_path / "k.py"
+    fake.write_text(
+        "@jit_parallel\ndef k(record):\n    for b in prange(3):\n        record.t[b] = 1.0\n"
+        "        x = record.t[b]\n@jit\ndef wide(" + ", ".join(f"a{i}" for i in range(17)) + "):\n    pass\n"
+    )
+    kernels = kernels_of(fake)
+    assert [k.name for k in kernels] == ["k", "wide"]
+    assert _writes_through_an_attribute_in_prange(kernels[0]) == [4]
+    assert len(kernels[1].args.args) > MAX_KERNEL_PARAMETERS
