@@ -35,14 +35,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BATCH, MINIBATCH, EPOCHS, NET = 6144, 1024, 5, [128, 128]
 
 
+#: The task flags both sides train with (task flags of both trainers: train/cli.py declares them).
+TASK_FLAGS = ("residual_scale", "decision_period", "include_c1_action", "shield_clearance")
+
+
 def task(args) -> dict:
-    """The task flags both sides train with (the field names of both trainers' Args)."""
-    return {
-        "residual_scale": args.residual_scale,
-        "decision_period": args.decision_period,
-        "include_c1_action": args.include_c1_action,
-        "shield_clearance": args.shield_clearance,
-    }
+    """The values of the task flags both sides train with."""
+    return {name: getattr(args, name) for name in TASK_FLAGS}
 
 
 def rllib_block(scenario: str, runners: int, envs: int, iterations: int, task: dict) -> dict:
@@ -126,9 +125,9 @@ def sb3_block(scenario: str, iterations: int, task: dict) -> dict:
 
 def run_block(python: str, kind: str, args, runners: int = 0) -> dict:
     cmd = [python, os.path.abspath(__file__), "--block", kind, "--scenario", args.scenario]
-    cmd += ["--iterations", str(args.iterations), "--decision-period", str(args.decision_period)]
-    cmd += ["--residual-scale", str(args.residual_scale), "--shield-clearance", str(args.shield_clearance)]
-    cmd += ["--include-c1-action" if args.include_c1_action else "--no-include-c1-action"]
+    from train.cli import task_argv
+
+    cmd += ["--iterations", str(args.iterations), *task_argv(task(args))]
     cmd += ["--block-runners", str(runners), "--envs-per-runner", str(args.envs_per_runner)]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
@@ -146,15 +145,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=2, help="rounds of alternating blocks")
     ap.add_argument("--runners", type=int, nargs="+", default=[1, 2], help="RLlib env-runner counts to measure")
     ap.add_argument("--envs-per-runner", type=int, default=1, help="RLlib formations per env runner")
-    from train.rllib_ppo import Args
+    from train.cli import add_task_flags
 
-    shared = Args()  # the task flags' defaults, which train.rllib_ppo takes from train.residual_ppo
-    ap.add_argument("--residual-scale", type=float, default=shared.residual_scale, help="task (both sides)")
-    ap.add_argument("--decision-period", type=int, default=shared.decision_period, help="task (both sides)")
-    ap.add_argument(
-        "--include-c1-action", action=argparse.BooleanOptionalAction, default=shared.include_c1_action, help="task"
-    )
-    ap.add_argument("--shield-clearance", type=float, default=shared.shield_clearance, help="task (both sides), m")
+    add_task_flags(ap, TASK_FLAGS)  # as both trainers have them: the training recipe's defaults
     ap.add_argument("--sb3-python", default=sys.executable, help="interpreter with .[train] for the SB3 blocks")
     ap.add_argument("--no-sb3", action="store_true", help="leave out the SB3 peer")
     ap.add_argument("--block", choices=["rllib", "sb3"], help=argparse.SUPPRESS)
