@@ -172,3 +172,39 @@ def test_the_prange_rule_catches_an_attribute_write(tmp_path):
     assert [k.name for k in kernels] == ["k", "wide"]
     assert _writes_through_an_attribute_in_prange(kernels[0]) == [4]
     assert len(kernels[1].args.args) > MAX_KERNEL_PARAMETERS
+
+
+def test_noise_stream_ids_are_distinct_across_the_package():
+    """A new disturbance defines its ``STREAM_*`` id beside its use (docs/architecture.md); two
+    kinds of draw on one id would be correlated."""
+    ids: dict[int, str] = {}
+    for path in PACKAGE.glob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            if not isinstance(node, ast.Assign):
+                continue
+            for target in node.targets:
+                names = target.elts if isinstance(target, ast.Tuple) else [target]
+                values = node.value.elts if isinstance(node.value, ast.Tuple) else [node.value]
+                for name, value in zip(names, values, strict=False):
+                    n = getattr(name, "id", "")
+                    if n.startswith("STREAM_") and n != "STREAM_ITEMS" and isinstance(value, ast.Constant):
+                        assert value.value not in ids, f"{path.name}: {n} reuses the id of {ids[value.value]}"
+                        ids[value.value] = f"{path.name}:{n}"
+    assert len(ids) >= 4, ids  # the scan sees the streams of disturbances.py
+
+
+#: The faces: each wraps a FormationCore for one API, built by faces.build_face.
+FACES = {"env", "gym_env", "sb3_vec_env", "gym_vector_env"}
+
+
+def test_no_face_imports_another_face():
+    layers = layers_from_doc()
+    assert FACES <= set(layers)
+    bad = [
+        f"{name}.py:{line} imports {target}"
+        for name in FACES
+        for target, _, line in imports_of(PACKAGE / f"{name}.py")
+        if target in FACES and target != name
+    ]
+    assert not bad, "\n".join(bad)
+    assert {layers[f] for f in FACES} == {max(layers[f] for f in FACES)}  # one layer: none sits on another

@@ -58,7 +58,9 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
     Per robot, flat (numbers and fixed-shape arrays, see :data:`~vs_formation_env.task.ROBOT_INFO_KEYS`): ``pose``,
     ``desired_pose``, ``reference_pose`` (each ``(3,)``), ``gamma``, ``formation_error`` (``(3,)``),
     ``tracking_term``, ``obstacle_clearance``, ``robot_clearance`` (``inf`` when there is no
-    obstacle / no other robot), ``collided``; and the team's ``team_f_obj``, ``team_V``,
+    obstacle / no other robot), ``collided``, the step's reward by term (``reward_tracking``,
+    ``reward_gamma``, ``reward_progress``, ``reward_collision``: they sum to the reward) and the
+    safety ``cost`` (1.0 in collision or within ``shield_clearance`` of one, else 0.0); and the team's ``team_f_obj``, ``team_V``,
     ``team_F``, ``team_s``, ``team_sdot``, ``team_t``, ``team_at_end``.
 
     ## Arguments

@@ -2,7 +2,7 @@
 the task's one entry for its pieces.
 
 The PettingZoo env (:mod:`.env`), the Gymnasium env (:mod:`.gym_env`), the SB3 VecEnv
-(:mod:`.vector`) and a learned policy under evaluation (``train.policy.LearnedPolicy``) all hold
+(:mod:`.sb3_vec_env`), the Gymnasium VectorEnv (:mod:`.gym_vector_env`) and a learned policy under evaluation (``train.policy.LearnedPolicy``) all hold
 one :class:`FormationCore`: the simulator, the env's C1 (whose reference the observation carries
 and whose action a residual corrects), the reward and the episode clock. The pieces live in a
 module each, and this module names them all:
