@@ -59,7 +59,7 @@ from vs_formation_env.policies import POLICIES, build_policy, policy_factory
 
 from .jobs import Job, UsageError, compare, resolve_scenarios, setting_overrides
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3  # 3: the reward metrics (return, return_<term>, episode_cost) in every run
 
 _NUMBER = {"type": ["number", "null"]}
 _INTERVAL = {"type": ["array", "null"], "items": {"type": "number"}, "minItems": 2, "maxItems": 2}

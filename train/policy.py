@@ -125,7 +125,7 @@ class LearnedPolicy:
         core = self.core
         core.refresh()
         B, N = sim.n_envs, sim.n_robots
-        due = sim.steps % self.options.decision_period == 0
+        due = core.decision_due()
         if self._held is None or self._held.shape != (B, N, 2):
             self._held = np.zeros((B, N, 2))
             due[:] = True

@@ -182,6 +182,13 @@ class FormationCore:
         self.base = self.c1.act(self.sim)
         return rec
 
+    def decision_due(self) -> np.ndarray:
+        """``(B,)`` True where the policy decides at the present control step: at every
+        ``decision_period``-th step since the reset, the action held in between. :meth:`act` holds
+        one action for a period; a policy stepped one control step at a time
+        (``train.policy.LearnedPolicy``) decides where this is True."""
+        return self.sim.steps % self.options.decision_period == 0
+
     def act(
         self, action: np.ndarray, metrics=None, active: np.ndarray | None = None
     ) -> tuple[StepRecord, np.ndarray, np.ndarray, np.ndarray]:
