@@ -167,6 +167,41 @@ def entry_point(kernel, args: tuple):
         return kernel
 
 
+class Bound:
+    """``kernel`` called through the compiled function of its first call's argument types
+    (:func:`entry_point`), without numba's type dispatch at every later call.
+
+    For an owner that builds every argument itself, so that their types cannot change: the
+    simulator's step and evaluation, C1, the episode clock, the reward and the observations of a
+    core, each holds its own. A named bundle then costs no more than its arrays; through the
+    dispatcher it costs about 2.5 us a call. Pickled unbound (a compiled function does not pickle)."""
+
+    __slots__ = ("kernel", "_call")
+
+    def __init__(self, kernel):
+        self.kernel, self._call = kernel, None
+
+    def __call__(self, *args):
+        call = self._call
+        if call is None:
+            call = self._call = entry_point(self.kernel, args)
+        return call(*args)
+
+    def __reduce__(self):
+        return Bound, (self.kernel,)
+
+
+def bound_pair(kernel) -> tuple[Bound, Bound]:
+    """A :class:`Bound` of each variant of a :func:`jit_parallel` kernel: ``(serial, parallel)``;
+    :func:`pick_bound` chooses by batch size."""
+    return Bound(kernel), Bound(kernel.parallel)
+
+
+def pick_bound(pair: tuple[Bound, Bound], batch: int) -> Bound:
+    """The serial or parallel member of a :func:`bound_pair` (as :func:`pick`)."""
+    return pair[1] if batch >= PARALLEL_MIN_BATCH else pair[0]
+
+
 def _parallel_pays() -> bool:
     """Whether the threading layer in force keeps its threads between parallel regions."""
     layer = str(numba.config.THREADING_LAYER).lower()

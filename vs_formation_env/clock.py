@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import Bound, jit
 from .record import T_AT_END, StepRecord
 
 if TYPE_CHECKING:
@@ -37,6 +37,7 @@ class EpisodeClock:
         self.step_limit = np.zeros(B, dtype=np.int64)
         self.settle = np.zeros(B)
         self.arrays = ClockArrays(self.reached_at, self.settle, self.step_limit, bool(terminate_on_collision))
+        self._update_call = Bound(_clock_kernel)  # its arguments' types are fixed here (_jit.Bound)
 
     def reset(self, rec: StepRecord, env_ids=None) -> None:
         """Start the clock of the given envs (default: all) at the reset state ``rec``."""
@@ -56,7 +57,7 @@ class EpisodeClock:
         """``(terminated, truncated)``, each ``(B,)``, after a step whose record is ``rec``."""
         terminated = np.empty(self.sim.n_envs, dtype=np.bool_)
         truncated = np.empty(self.sim.n_envs, dtype=np.bool_)
-        _clock_kernel(rec.arrays(), self.arrays, terminated, truncated)
+        self._update_call(rec.arrays(), self.arrays, terminated, truncated)
         return terminated, truncated
 
 

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import prange
 
-from ._jit import jit, jit_parallel, pick
+from ._jit import bound_pair, jit, jit_parallel, pick, pick_bound
 from .config import check_number
 from .dynamics import arc_step, saturate, to_body, wrap_angle
 from .record import (
@@ -390,6 +390,7 @@ class C1Policy(_BatchedPolicy):
         if not isinstance(self.gains, C1Gains):
             raise ValueError(f"gains must be a C1Gains, got {type(self.gains).__name__}")
         self._garr = self.gains.array()
+        self._c1_calls = bound_pair(_c1_kernel)  # bound to the argument types this policy fixes (_jit.Bound)
         self._allocate((0, 0))
 
     def _allocate(self, shape) -> None:
@@ -429,7 +430,7 @@ class C1Policy(_BatchedPolicy):
             self._stamp[b] = sim.epochs[b], sim.steps[b]
 
     def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:
-        pick(_c1_kernel, ids.size)(ids, sim.record.pose, sim.record.robot, sim.params, self._arrays)
+        pick_bound(self._c1_calls, ids.size)(ids, sim.record.pose, sim.record.robot, sim.params, self._arrays)
 
 
 class C1EscapePolicy(C1Policy):

@@ -60,8 +60,9 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
     ``tracking_term``, ``obstacle_clearance``, ``robot_clearance`` (``inf`` when there is no
     obstacle / no other robot), ``collided``, the step's reward by term (``reward_tracking``,
     ``reward_gamma``, ``reward_progress``, ``reward_collision``: they sum to the reward) and the
-    safety ``cost`` (1.0 in collision or within ``shield_clearance`` of one, else 0.0); and the team's ``team_f_obj``, ``team_V``,
-    ``team_F``, ``team_s``, ``team_sdot``, ``team_t``, ``team_at_end``.
+    safety ``cost`` (1.0 in collision or within ``shield_clearance`` of one, else 0.0); and the
+    team's ``team_f_obj``, ``team_V``, ``team_F``, ``team_s``, ``team_sdot``, ``team_t``,
+    ``team_at_end``.
 
     ## Arguments
     ``parallel_env(scenario="paper_set1", render_mode=None, **overrides)``: any

@@ -8,7 +8,7 @@ import operator
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import Bound, jit
 from .record import (
     R_CLEAR_OBS,
     R_CLEAR_ROB,
@@ -66,7 +66,14 @@ _team_columns = operator.itemgetter(*_TEAM_COLUMNS)  # a record row's values of 
 _TEAM_COLUMN_INDEX = np.array(_TEAM_COLUMNS, dtype=np.int64)  # the same, for a kernel
 
 
-def info_values(rec: StepRecord, reference: np.ndarray, terms: np.ndarray, cost: np.ndarray, b: int) -> tuple:
+def info_call() -> Bound:
+    """The info kernel bound for one owner (:func:`info_values`' ``call``)."""
+    return Bound(_info_kernel)
+
+
+def info_values(
+    rec: StepRecord, reference: np.ndarray, terms: np.ndarray, cost: np.ndarray, b: int, call=None
+) -> tuple:
     """Env ``b``'s info entries for a one-env face, from one compiled copy of the record's columns
     (cheaper than picking the entries out of the record one by one):
 
@@ -76,11 +83,14 @@ def info_values(rec: StepRecord, reference: np.ndarray, terms: np.ndarray, cost:
     * the team entries (:func:`team_info`).
 
     :param reference: ``(B, N, 5)`` C1's reference; ``terms``, ``cost``: the reward's terms
-        ``(B, N, len(REWARD_TERMS))`` and the safety cost ``(B, N)`` of the step.
+        ``(B, N, len(REWARD_TERMS))`` and the safety cost ``(B, N)`` of the step; ``call``: an
+        owner's :func:`info_call`, whose arguments keep their types (a core's); default: through
+        numba's dispatcher.
     """
     n, k = rec.pose.shape[1], _PER_ROBOT
     vectors, numbers = np.empty((4 * n, 3)), np.empty(k * n + len(_TEAM_COLUMNS) + 1)
-    _info_kernel(rec.arrays(), reference, terms, cost, _TEAM_COLUMN_INDEX, b, vectors, numbers)
+    kernel = call if call is not None else _info_kernel
+    kernel(rec.arrays(), reference, terms, cost, _TEAM_COLUMN_INDEX, b, vectors, numbers)
     numbers = numbers.tolist()
     return list(vectors), numbers[: k * n], _team_entries(numbers[k * n :], rec.team.item(b, T_AT_END) != 0.0)
 

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numba import prange
 
-from ._jit import jit, jit_parallel, pick
+from ._jit import Bound, bound_pair, jit, jit_parallel, pick, pick_bound
 from .disturbances import STREAM_SENSE_OBSTACLE, STREAM_SENSE_ROBOT, sense
 from .dynamics import saturate as _clip
 from .dynamics import to_body
@@ -351,14 +351,27 @@ def _obs_kernel(record, state, reference, c1_action, layout, out):
                 o[off[_C1] + 1] = _clip(c1_action[b, i, 1], params[b, P_WMAX])
 
 
+def observation_calls() -> tuple[Bound, Bound]:
+    """The observation kernel bound for one owner (:func:`build_observations`' ``calls``)."""
+    return bound_pair(_obs_kernel)
+
+
 def build_observations(
-    sim: FormationSim, record: StepRecord, reference: np.ndarray, c1_action: np.ndarray, layout: ObsLayout
+    sim: FormationSim,
+    record: StepRecord,
+    reference: np.ndarray,
+    c1_action: np.ndarray,
+    layout: ObsLayout,
+    calls: tuple[Bound, Bound] | None = None,
 ) -> np.ndarray:
     """Observations ``(B, N, layout.size)`` float32 for the simulator's current state.
 
     :param reference: ``(B, N, 5)`` C1 reference ``(x_r, y_r, th_r, v_r, w_r)``.
     :param c1_action: ``(B, N, 2)`` the scripted action (read only with ``include_c1_action``).
+    :param calls: an owner's :func:`observation_calls`, whose arguments keep their types (a core's);
+        default: through numba's dispatcher, for any arrays.
     """
     out = np.empty((sim.n_envs, sim.n_robots, layout.size), dtype=np.float32)
-    pick(_obs_kernel, sim.n_envs)(record.arrays(), sim.arrays(), reference, c1_action, layout.kernel_args, out)
+    kernel = pick_bound(calls, sim.n_envs) if calls is not None else pick(_obs_kernel, sim.n_envs)
+    kernel(record.arrays(), sim.arrays(), reference, c1_action, layout.kernel_args, out)
     return out

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import Bound, jit
 from .record import (
     P_DT,
     P_INFLATE,
@@ -113,11 +113,17 @@ def _terms_kernel(record, params, weights, terms, cost):
             cost[b, i] = 1.0 if near else 0.0
 
 
-def reward_terms(record, params: np.ndarray, weights: RewardWeights) -> tuple[np.ndarray, np.ndarray]:
+def terms_call() -> Bound:
+    """The terms kernel bound for one owner (:func:`reward_terms`' ``call``)."""
+    return Bound(_terms_kernel)
+
+
+def reward_terms(record, params: np.ndarray, weights: RewardWeights, call=None) -> tuple[np.ndarray, np.ndarray]:
     """``(terms (B, N, len(REWARD_TERMS)), cost (B, N))``: the terms of each robot's reward and its
     safety cost at the step whose record is ``record`` (a :class:`~vs_formation_env.record.StepRecord`),
-    with the simulator's ``params``."""
+    with the simulator's ``params``. ``call``: an owner's :func:`terms_call`, whose arguments keep
+    their types (the rollout's); default: through numba's dispatcher."""
     B, N = record.collided.shape
     terms, cost = np.empty((B, N, len(REWARD_TERMS))), np.empty((B, N))
-    _terms_kernel(record.arrays(), params, weights, terms, cost)
+    (call if call is not None else _terms_kernel)(record.arrays(), params, weights, terms, cost)
     return terms, cost

@@ -16,7 +16,7 @@ import numpy as np
 from .clock import EpisodeClock
 from .metrics import EpisodeMetrics
 from .options import EnvOptions
-from .reward import RewardWeights, reward_terms
+from .reward import RewardWeights, reward_terms, terms_call
 from .sim import FormationSim
 
 
@@ -79,6 +79,7 @@ def rollout(
         :class:`Trajectory` (or ``None``). Envs that finish early stop accruing metrics.
     """
     weights = RewardWeights.of(options if options is not None else EnvOptions())
+    scored = terms_call()
     rec = sim.reset(seed=seed)
     policy.reset(sim)
     metrics = EpisodeMetrics(sim.n_envs, sim.n_robots)
@@ -96,7 +97,7 @@ def rollout(
     horizon = max(sc.episode_time_limit for sc in sim.scenarios)
     while running.any():
         rec = sim.step(policy.act(sim))
-        terms, cost = reward_terms(rec, sim.params, weights)
+        terms, cost = reward_terms(rec, sim.params, weights, scored)
         metrics.update(rec, sim.dt, np.flatnonzero(running), terms, cost)
         if traj is not None:
             traj.add(rec, metrics.trapped)

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
-from ._jit import jit, jit_parallel, pick
+from ._jit import bound_pair, jit, jit_parallel, pick_bound
 from .config import Scenario, all_finite
 from .disturbances import (
     SENSE_TRUNCATION,
@@ -674,6 +674,8 @@ class FormationSim:
         self._spare: StepRecord | None = None
         # the step mask when no env is held; writable, so the kernel has one signature for every mask
         self._everyone = np.ones(B, dtype=np.bool_)
+        # the kernels bound to their argument types, which this simulator's arrays fix (_jit.Bound)
+        self._step_calls, self._evaluate_calls = bound_pair(_step_kernel), bound_pair(_evaluate_kernel)
         self._remember_arrays()
         probe = StepRecord(*self._fresh_buffers())  # held by one local name, as in _buffers
         self._unheld = _holders(probe)  # reference counts of a record nobody else holds
@@ -842,7 +844,7 @@ class FormationSim:
         out = RecordArrays(
             rec, team, collided, self.pose.copy(), self.last_action.copy(), self.t.copy(), self.steps.copy()
         )
-        pick(_evaluate_kernel, len(idx))(idx, self._arrays, out)
+        pick_bound(self._evaluate_calls, len(idx))(idx, self._arrays, out)
         collided[idx] = rec[idx, :, R_COLLIDED] != 0.0
         self.record = StepRecord(*out)
         return self.record
@@ -861,7 +863,7 @@ class FormationSim:
         """
         mask, a, old_team, out = self.step_inputs(actions, active, checked=checked)
         previous = self.record
-        pick(_step_kernel, self.n_envs)(self._arrays, mask, a, old_team, out)
+        pick_bound(self._step_calls, self.n_envs)(self._arrays, mask, a, old_team, out)
         if mask is not self._everyone and not mask.all():
             still = ~mask
             for new, old in zip(out, previous.arrays(), strict=True):
@@ -887,6 +889,7 @@ class FormationSim:
                 raise ValueError(
                     f"active must be a bool array of shape ({self.n_envs},), got {mask.dtype} {mask.shape}"
                 )
+            mask = np.ascontiguousarray(mask)  # the bound kernel's layout
         return mask, np.ascontiguousarray(a), self.record.team, self._buffers()
 
     def arrays(self) -> SimArrays:

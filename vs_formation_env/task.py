@@ -2,9 +2,10 @@
 the task's one entry for its pieces.
 
 The PettingZoo env (:mod:`.env`), the Gymnasium env (:mod:`.gym_env`), the SB3 VecEnv
-(:mod:`.sb3_vec_env`), the Gymnasium VectorEnv (:mod:`.gym_vector_env`) and a learned policy under evaluation (``train.policy.LearnedPolicy``) all hold
-one :class:`FormationCore`: the simulator, the env's C1 (whose reference the observation carries
-and whose action a residual corrects), the reward and the episode clock. The pieces live in a
+(:mod:`.sb3_vec_env`), the Gymnasium VectorEnv (:mod:`.gym_vector_env`) and a learned policy under
+evaluation (``train.policy.LearnedPolicy``) all hold one :class:`FormationCore`: the simulator, the
+env's C1 (whose reference the observation carries and whose action a residual corrects), the
+reward and the episode clock. The pieces live in a
 module each, and this module names them all:
 
 * :mod:`.options`: :class:`EnvOptions`, each option declared once with its range;
@@ -25,8 +26,8 @@ from . import _jit
 from .clock import EpisodeClock
 from .controllers import C1Policy
 from .fused import Outcome, _act_observe_kernel, _outcome_kernel
-from .info import ROBOT_INFO_KEYS, TEAM_INFO_KEYS, batch_info, info_values, team_info
-from .observation import build_observations
+from .info import ROBOT_INFO_KEYS, TEAM_INFO_KEYS, batch_info, info_call, info_values, team_info
+from .observation import build_observations, observation_calls
 from .options import ACTION_MODES, OPTION_NAMES, OPTION_RANGES, EnvOptions, split_overrides
 from .record import REWARD_TERMS, StepRecord
 from .reward import RewardWeights, _near_kernel, _reward_kernel
@@ -80,6 +81,9 @@ class FormationCore:
         self.clock = EpisodeClock(self.sim, options.terminate_on_collision, options.max_steps)
         self.weights = RewardWeights.of(options)
         self._plan = None  # see _kernel_plan
+        # the kernels of the separate calls, bound to the argument types this core fixes (_jit.Bound)
+        self._outcome_call, self._reward_call = _jit.Bound(_outcome_kernel), _jit.Bound(_reward_kernel)
+        self._obs_calls, self._info_call = observation_calls(), info_call()
         # the reward's terms and the safety cost of the last face step (see outcome)
         self.terms, self.cost = np.zeros((0, 0, len(REWARD_TERMS))), np.zeros((0, 0))
 
@@ -282,7 +286,7 @@ class FormationCore:
 
     def observations(self) -> np.ndarray:
         """``(B, N, layout.size)`` float32 observations of the current state."""
-        return build_observations(self.sim, self.sim.record, self.c1.reference, self.base, self.layout)
+        return build_observations(self.sim, self.sim.record, self.c1.reference, self.base, self.layout, self._obs_calls)
 
     def batch_info(self, rec: StepRecord, b: int | None = None) -> dict[str, Any]:
         """Every env's info entries (see :func:`~vs_formation_env.info.batch_info`) of the state of
@@ -291,18 +295,18 @@ class FormationCore:
 
     def info_values(self, rec: StepRecord, b: int) -> tuple:
         """Env ``b``'s info entries for a one-env face (see :func:`~vs_formation_env.info.info_values`)."""
-        return info_values(rec, self.c1.reference, self.terms, self.cost, b)
+        return info_values(rec, self.c1.reference, self.terms, self.cost, b, self._info_call)
 
     def outcome(self, rec: StepRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(rewards (B, N), terminated (B,), truncated (B,))`` of the step that produced ``rec``:
         :meth:`rewards` and ``clock.update`` in one compiled call (one face step makes one)."""
         outcome = Outcome.empty(*rec.collided.shape)
-        _outcome_kernel(rec.arrays(), self.sim.params, self.weights, self.clock.arrays, outcome)
+        self._outcome_call(rec.arrays(), self.sim.params, self.weights, self.clock.arrays, outcome)
         self.terms, self.cost = outcome.terms, outcome.cost
         return outcome.rewards, outcome.terminated, outcome.truncated
 
     def rewards(self, rec: StepRecord) -> np.ndarray:
         """``(B, N)`` rewards of the step that produced ``rec`` (see :mod:`.reward`)."""
         out = np.empty(rec.collided.shape)
-        _reward_kernel(rec.arrays(), self.sim.params, self.weights, out)
+        self._reward_call(rec.arrays(), self.sim.params, self.weights, out)
         return out
