@@ -20,8 +20,10 @@ import os
 import sys
 
 from baselines.evaluate import UsageError, check_out, parse_seeds
+from vs_formation_env.mlp import MlpPolicy
 from vs_formation_env.scenarios import SPLITS, TEST_SEEDS
 
+from .export import exported_beside
 from .policy import CheckpointError, env_options, load_model, missing_extra, read_config
 from .residual_ppo import Args, evaluate_model
 
@@ -55,6 +57,13 @@ def main(argv=None) -> int:
         "--seeds", default=f"{TEST_SEEDS[0]}-{TEST_SEEDS[-1]}", help="e.g. 1000000-1000099 or 2000000-2000019"
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    ap.add_argument(
+        "--torch",
+        action="store_true",
+        help="run the SB3 model with torch even where its exported policy (<model>.policy.npz, train.export) "
+        "sits beside it; by default the exported policy runs in the compiled kernel (float64, the same on "
+        "any x86-64 machine) and torch is not needed",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     args = ap.parse_args(argv)
     try:
@@ -68,7 +77,9 @@ def main(argv=None) -> int:
         check_out(args.out)
         if not args.no_figures and (problem := missing_extra(("matplotlib",), "plot", "figures")) is not None:
             raise UsageError(f"{problem} (or pass --no-figures)")
-        if not rllib and (problem := missing_extra(("stable_baselines3", "torch"), "train", "an SB3 model")):
+        exported = None if (rllib or args.torch) else exported_beside(args.model)
+        needs = ("stable_baselines3", "torch")
+        if not rllib and exported is None and (problem := missing_extra(needs, "train", "an SB3 model")):
             raise UsageError(problem)
         if rllib:
             try:
@@ -78,7 +89,7 @@ def main(argv=None) -> int:
             model, train_args, task = load_run(args.model)
         else:
             config = read_config(args.model)
-            model = load_model(args.model, device="cpu")
+            model = MlpPolicy.load(exported) if exported is not None else load_model(args.model, device="cpu")
             train_args = Args(**{k: v for k, v in config.items() if k in Args.__dataclass_fields__})
             task = (config.get("scenario_overrides", {"dt": train_args.dt}), env_options(config))
     except (CheckpointError, UsageError, ValueError, TypeError) as exc:
