@@ -34,7 +34,10 @@ numba's default picks GNU OpenMP when TBB is absent, and a process forked after
 a parallel kernel ran under GNU OpenMP dies in its first parallel kernel
 ("fork() called from a process already using GNU OpenMP") while a
 ``multiprocessing.Pool`` waits on it for ever. ``forksafe`` picks TBB if it is
-installed, else the ``workqueue`` layer, which survives fork.
+installed, else the ``workqueue`` layer, which survives fork. The package depends on
+the ``tbb`` wheel where one exists (Linux and Windows on x86-64), whose library sits
+where the loader does not look; :func:`preload_tbb` loads it by its path first, so
+the default is TBB there, and ``workqueue`` elsewhere.
 
 Serial or parallel: the ``workqueue`` layer starts its threads at every parallel
 region, which costs more than it saves at small and medium batches. On a 2-core
@@ -49,14 +52,42 @@ choice changes speed only.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
+import sys
 import types
 
 import numba
 
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"
+
+#: Where the ``tbb`` wheel puts the library numba's TBB layer links, by platform (under ``sys.prefix``).
+_TBB_LIBRARIES = {"linux": ("lib", "libtbb.so.12"), "win32": ("Library/bin", "tbb12.dll")}
+
+
+def preload_tbb(prefixes: tuple[str, ...] | None = None) -> str | None:
+    """Load the TBB library of the ``tbb`` wheel by its path, so that numba's TBB threading layer
+    (which ``forksafe`` picks first) finds it without the user setting a loader path: the wheel puts
+    it under the environment's ``lib/``, which the loader does not search. Returns the path loaded,
+    or None (no wheel, another platform, or a layer chosen that is not TBB's)."""
+    layer = str(numba.config.THREADING_LAYER).lower()
+    where = _TBB_LIBRARIES.get(sys.platform)
+    if where is None or layer not in ("forksafe", "default", "safe", "threadsafe", "tbb"):
+        return None
+    for prefix in prefixes if prefixes is not None else (sys.prefix, sys.base_prefix):
+        path = os.path.join(prefix, *where[0].split("/"), where[1])
+        if os.path.isfile(path):
+            try:
+                ctypes.CDLL(path, mode=getattr(ctypes, "RTLD_GLOBAL", 0))
+            except OSError:
+                continue
+            return path
+    return None
+
+
+TBB_LIBRARY = preload_tbb()
 
 #: The file, in each of the package's kernel caches, that holds the digest of its sources.
 SOURCE_DIGEST_FILE = "kernel_sources.sha256"
