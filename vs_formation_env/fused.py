@@ -25,7 +25,7 @@ from ._jit import jit
 from .clock import _clock_kernel
 from .controllers import _c1_kernel, _restamp
 from .observation import _obs_kernel
-from .reward import REWARD_TERMS, _reward_kernel, _terms_kernel
+from .reward import _reward_kernel, _terms_kernel
 from .sim import _step_kernel
 
 
@@ -39,16 +39,12 @@ class Outcome(NamedTuple):
     cost: np.ndarray  #: (B, N) the safety cost, 1.0 or 0.0
 
     @staticmethod
-    def empty(n_envs: int, n_robots: int) -> Outcome:
-        """Uninitialised arrays for B envs of N robots."""
-        B, N = n_envs, n_robots
-        return Outcome(
-            np.empty((B, N)),
-            np.empty(B, dtype=np.bool_),
-            np.empty(B, dtype=np.bool_),
-            np.empty((B, N, len(REWARD_TERMS))),
-            np.empty((B, N)),
-        )
+    def around(terms: np.ndarray, cost: np.ndarray) -> Outcome:
+        """Fresh rewards and episode flags, with the terms and the cost written into ``terms``
+        ``(B, N, len(REWARD_TERMS))`` and ``cost`` ``(B, N)`` (a core's own, overwritten at each
+        step: nobody outside it holds them)."""
+        B, N = cost.shape
+        return Outcome(np.empty((B, N)), np.empty(B, dtype=np.bool_), np.empty(B, dtype=np.bool_), terms, cost)
 
 
 @jit

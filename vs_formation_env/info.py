@@ -90,14 +90,15 @@ def info_values(
     n, k = rec.pose.shape[1], _PER_ROBOT
     vectors, numbers = np.empty((4 * n, 3)), np.empty(k * n + len(_TEAM_COLUMNS) + 1)
     kernel = call if call is not None else _info_kernel
-    kernel(rec.arrays(), reference, terms, cost, _TEAM_COLUMN_INDEX, b, vectors, numbers)
+    kernel(rec.pose, rec.robot, rec.team, rec.t, reference, terms, cost, _TEAM_COLUMN_INDEX, b, vectors, numbers)
     numbers = numbers.tolist()
     return list(vectors), numbers[: k * n], _team_entries(numbers[k * n :], rec.team.item(b, T_AT_END) != 0.0)
 
 
 @jit
-def _info_kernel(record, reference, terms, cost, team_columns, b, vectors, numbers):
-    pose, robot, team = record.pose, record.robot, record.team
+def _info_kernel(pose, robot, team, t, reference, terms, cost, team_columns, b, vectors, numbers):
+    # the record's arrays one by one: a one-env face calls this at every step, and a whole bundle
+    # would be built and unboxed for four of its arrays
     n, k, n_terms = pose.shape[1], 5 + terms.shape[2], terms.shape[2]
     for i in range(n):
         for c in range(3):
@@ -114,7 +115,7 @@ def _info_kernel(record, reference, terms, cost, team_columns, b, vectors, numbe
         numbers[k * i + 4 + n_terms] = cost[b, i]
     for c in range(team_columns.size):
         numbers[k * n + c] = team[b, team_columns[c]]
-    numbers[k * n + team_columns.size] = record.t[b]
+    numbers[k * n + team_columns.size] = t[b]
 
 
 def _team_entries(values: list, at_end: bool) -> dict:

@@ -85,7 +85,9 @@ class FormationCore:
         self._outcome_call, self._reward_call = _jit.Bound(_outcome_kernel), _jit.Bound(_reward_kernel)
         self._obs_calls, self._info_call = observation_calls(), info_call()
         # the reward's terms and the safety cost of the last face step (see outcome)
-        self.terms, self.cost = np.zeros((0, 0, len(REWARD_TERMS))), np.zeros((0, 0))
+        # (overwritten in place at every step: the faces copy what they report)
+        B, N = sim.n_envs, sim.n_robots
+        self.terms, self.cost = np.zeros((B, N, len(REWARD_TERMS))), np.zeros((B, N))
 
     def __getstate__(self) -> dict:
         """Pickled without the kernel plan: it holds a compiled function, and it is rebuilt at the
@@ -135,11 +137,8 @@ class FormationCore:
 
     def _start_outcome(self, env_ids=None) -> None:
         """The reward's terms (zero: no step yet) and the safety cost of envs that start afresh."""
-        B, N = self.sim.n_envs, self.sim.n_robots
-        if self.terms.shape[:2] != (B, N):
-            self.terms, self.cost = np.zeros((B, N, len(REWARD_TERMS))), np.zeros((B, N))
         ids = slice(None) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
-        self.terms[ids] = 0.0  # the arrays are fresh after every step: no one else holds them
+        self.terms[ids] = 0.0
         rec = self.sim.record
         self.cost[ids] = (self._near(self.options.shield_clearance) | rec.collided)[ids]
 
@@ -238,7 +237,7 @@ class FormationCore:
             running &= ~(te | tr)
             if not running.any():
                 break
-        self.terms, self.cost = terms, cost  # of the whole decision
+        self.terms[...], self.cost[...] = terms, cost  # of the whole decision
         return rec, total, terminated, truncated
 
     def act_observe(self, action: np.ndarray, metrics=None, *, checked: bool = False) -> tuple:
@@ -257,7 +256,7 @@ class FormationCore:
             action = check_actions(action, sim.n_envs, sim.n_robots)
         mask, physical, old_team, out = sim.step_inputs(self.to_physical(action), checked=True)
         B, N = sim.n_envs, sim.n_robots
-        outcome = Outcome.empty(B, N)
+        outcome = Outcome.around(self.terms, self.cost)
         obs = np.empty((B, N, self.layout.size), dtype=np.float32)
         args = (*self._kernel_plan(), mask, physical, old_team, out, outcome, obs)
         plan = self._plan
@@ -266,7 +265,6 @@ class FormationCore:
         plan[3](*args)
         rec = sim.commit(out)
         self.base = self.c1.latest()
-        self.terms, self.cost = outcome.terms, outcome.cost
         if metrics is not None:
             metrics.update(rec, sim.dt, None, self.terms, self.cost)
         return rec, outcome.rewards, outcome.terminated, outcome.truncated, obs
@@ -300,9 +298,8 @@ class FormationCore:
     def outcome(self, rec: StepRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(rewards (B, N), terminated (B,), truncated (B,))`` of the step that produced ``rec``:
         :meth:`rewards` and ``clock.update`` in one compiled call (one face step makes one)."""
-        outcome = Outcome.empty(*rec.collided.shape)
+        outcome = Outcome.around(self.terms, self.cost)
         self._outcome_call(rec.arrays(), self.sim.params, self.weights, self.clock.arrays, outcome)
-        self.terms, self.cost = outcome.terms, outcome.cost
         return outcome.rewards, outcome.terminated, outcome.truncated
 
     def rewards(self, rec: StepRecord) -> np.ndarray:
