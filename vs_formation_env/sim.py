@@ -394,28 +394,6 @@ def _step_kernel(state, active, action, old_team, record):
             _actuate(b, t0, steps[b], p, fail_t, keys, queue, applied)
         sdot = old_team[b, T_SDOT]
         for sub in range(nsub):
-            if sub > 0:
-                _evaluate_env(
-                    b,
-                    t0 + sub * h,
-                    step,
-                    pose,
-                    s_arr,
-                    tab,
-                    nseg,
-                    offsets,
-                    obst,
-                    nobst,
-                    motion,
-                    fail_t,
-                    keys,
-                    params,
-                    robot,
-                    team,
-                )
-                sdot = team[b, T_SDOT]
-                for i in range(n):
-                    collided[b, i] = collided[b, i] or robot[b, i, R_COLLIDED] != 0.0
             for i in range(n):
                 x, y, th = arc_step(pose[b, i, X], pose[b, i, Y], pose[b, i, TH], applied[b, i, 0], applied[b, i, 1], h)
                 pose[b, i, X], pose[b, i, Y], pose[b, i, TH] = x, y, th
@@ -423,29 +401,18 @@ def _step_kernel(state, active, action, old_team, record):
             if s_new >= p[P_S_END] - S_END_TOL * p[P_S_END]:  # absorb the round-off of summing h
                 s_new = p[P_S_END]
             s_arr[b] = max(s_new, 0.0)
-        _evaluate_env(
-            b,
-            t0 + p[P_DT],
-            step,
-            pose,
-            s_arr,
-            tab,
-            nseg,
-            offsets,
-            obst,
-            nobst,
-            motion,
-            fail_t,
-            keys,
-            params,
-            robot,
-            team,
-        )
+            # the state after each substep: s' drives the next arc, collisions are checked at every one
+            t_sub = t0 + p[P_DT] if sub == nsub - 1 else t0 + (sub + 1) * h
+            _evaluate_env(
+                b, t_sub, step, pose, s_arr, tab, nseg, offsets, obst, nobst, motion, fail_t, keys, params, robot, team
+            )
+            sdot = team[b, T_SDOT]
+            for i in range(n):
+                collided[b, i] = collided[b, i] or robot[b, i, R_COLLIDED] != 0.0
         t_arr[b] += p[P_DT]
         steps[b] += 1
         out_t[b], out_steps[b] = t_arr[b], steps[b]
         for i in range(n):
-            collided[b, i] = collided[b, i] or robot[b, i, R_COLLIDED] != 0.0
             for c in range(3):
                 out_pose[b, i, c] = pose[b, i, c]
             out_action[b, i, 0], out_action[b, i, 1] = applied[b, i, 0], applied[b, i, 1]
