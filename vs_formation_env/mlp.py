@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,15 +127,13 @@ class MlpPolicy:
 
     def save(self, stem: str) -> tuple[str, str]:
         """Write ``<stem>.npz`` and ``<stem>.json``; returns their paths."""
-        from .io import write_json
+        from .io import atomic_path, write_json
 
         arrays = {f"weight_{k}": w for k, w in enumerate(self.weights)}
         arrays.update({f"bias_{k}": b for k, b in enumerate(self.biases)})
         npz, meta = stem + ".npz", stem + ".json"
-        part = f"{npz}.{os.getpid()}.part"
-        with open(part, "wb") as fh:  # whole or not at all, as every output here
+        with atomic_path(npz) as tmp, open(tmp, "wb") as fh:  # whole or not at all, as every output here
             np.savez(fh, **arrays)
-        os.replace(part, npz)
         info = {"format": MLP_FORMAT, "version": MLP_VERSION, "activation": self.activation}
         info.update(layers=len(self.weights), low=self.low, high=self.high, num_timesteps=int(self.num_timesteps))
         write_json(meta, info)

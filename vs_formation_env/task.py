@@ -140,13 +140,7 @@ class FormationCore:
         ids = slice(None) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
         self.terms[ids] = 0.0
         rec = self.sim.record
-        self.cost[ids] = (self._near(self.options.shield_clearance) | rec.collided)[ids]
-
-    def _near(self, clearance: float) -> np.ndarray:
-        """``(B, N)`` True where robot i is within ``clearance`` of a collision (``reward._near``)."""
-        out = np.empty((self.sim.n_envs, self.sim.n_robots), dtype=np.bool_)
-        _near_kernel(self.sim.record.robot, self.sim.params, clearance, out)
-        return out
+        self.cost[ids] = (self.shielded() | rec.collided)[ids]
 
     def refresh(self) -> None:
         """Follow a step that someone else applied to the simulator."""
@@ -175,8 +169,11 @@ class FormationCore:
         return action
 
     def shielded(self) -> np.ndarray:
-        """``(B, N)`` True where the shield hands robot i to C1 (see ``EnvOptions.shield_clearance``)."""
-        return self._near(self.options.shield_clearance)
+        """``(B, N)`` True where the shield hands robot i to C1 (see ``EnvOptions.shield_clearance``):
+        within that clearance of a collision (``reward._near``, the safety cost's test too)."""
+        out = np.empty((self.sim.n_envs, self.sim.n_robots), dtype=np.bool_)
+        _near_kernel(self.sim.record.robot, self.sim.params, self.options.shield_clearance, out)
+        return out
 
     def step(self, physical: np.ndarray, active=None, *, checked: bool = False) -> StepRecord:
         """Step the simulator under ``(B, N, 2)`` physical actions (envs of the mask ``active`` only);
