@@ -292,10 +292,13 @@ def _t975(dof: int) -> float:
     return _T975[dof - 1] if dof <= len(_T975) else 1.96
 
 
-def comparisons(runs: list[dict], baseline: str | None) -> list[dict]:
-    """Every other policy against ``baseline``, per (scenario, law, dt, perturb) cell."""
+def comparisons(runs: list[dict], baseline: str | tuple[str, ...] | None) -> list[dict]:
+    """Every other policy against ``baseline`` (or against each of a tuple of baselines, in turn),
+    per (scenario, law, dt, perturb) cell."""
     if baseline is None:
         return []
+    if isinstance(baseline, tuple):
+        return [c for b in baseline for c in comparisons(runs, b)]
     cells: dict[tuple, dict[str, list]] = {}
     for r in runs:
         sc, pol, law, dt, perturb = run_key(r)
@@ -600,7 +603,7 @@ def run_and_write(
     figures: bool = True,
     quiet: bool = False,
     paper: bool = False,
-    baseline: str | None = None,
+    baseline: str | tuple[str, ...] | None = None,
     bodies: bool = True,
 ) -> list[dict]:
     """Run every job and write results.json, results.csv, summary.md (and figures, the paper report)."""

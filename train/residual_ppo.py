@@ -67,6 +67,7 @@ class Args:
     # the task flags: their defaults (the training recipe's or the env options'), ranges and help are train.cli's
     action_mode: str = task_field("action_mode")
     residual_scale: float = task_field("residual_scale")
+    residual_base: str = task_field("residual_base")
     centralised: bool = False
     """One slot per formation with the joint observation and action, instead of one per robot."""
     dt: float = task_field("dt")
@@ -132,7 +133,7 @@ class Args:
     """How many of the validation seeds (2000000-) each periodic evaluation uses (never the test seeds)."""
     select: bool = True
     """Make ``model.zip`` the evaluated weights (each periodic evaluation's, and the final ones) that
-    pass on the validation seeds (no collision run, no more unfinished runs than C1) with the lowest
+    pass on the validation seeds (no collision run, no more unfinished runs than the base controller) with the lowest
     mean F_obj integral, instead of the final weights (``checkpoints/last.zip``); ``eval/selection.json``
     says which and why. Needs ``--eval-freq``."""
     out: str = "runs/residual_ppo"
@@ -200,7 +201,13 @@ PPO_RANGES = {
 
 
 #: What a run saved before a flag existed did, for the flags that came later: a resume must match it.
-BEFORE_THE_FLAG = {"lr_schedule": "constant", "hard_fraction": 0.0, "trapped_starts": 0.0, "curriculum": ""}
+BEFORE_THE_FLAG = {
+    "lr_schedule": "constant",
+    "hard_fraction": 0.0,
+    "trapped_starts": 0.0,
+    "curriculum": "",
+    "residual_base": "c1",
+}
 
 
 def check_args(a: Args) -> None:
@@ -563,14 +570,15 @@ def evaluate_model(
         label = a.scenario
         scenarios = [get_scenario(a.scenario, **overrides)] * len(seeds)
     law, dt = scenarios[0].path_law, scenarios[0].dt
-    jobs = [
-        Job(label, scenarios, seeds, "c1", law, dt),
-        Job(label, scenarios, seeds, "c2", law, dt),
-        Job(label, scenarios, seeds, "model", law, dt, factory=lambda: LearnedPolicy(model, opts, a.centralised)),
-    ]
+    bases = ("c1",) if opts.residual_base == "c1" else ("c1", opts.residual_base)
+    scripted = (*bases[:1], "c2", *bases[1:]) if split == "test" else bases  # C2 is not needed to select
+    jobs = [Job(label, scenarios, seeds, name, law, dt) for name in scripted]
+    jobs.append(
+        Job(label, scenarios, seeds, "model", law, dt, factory=lambda: LearnedPolicy(model, opts, a.centralised))
+    )
     os.makedirs(out, exist_ok=True)
     config = {"model_steps": int(model.num_timesteps), "train": dataclasses.asdict(a), "split": split}
-    return run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline="c1")
+    return run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline=bases)
 
 
 def evaluate_on_validation(model, a: Args) -> str:
@@ -584,19 +592,22 @@ def evaluate_on_validation(model, a: Args) -> str:
 
 def validation_verdict(results: dict) -> dict:
     """What :func:`select_model` reads from one evaluation's ``results.json``: the model's mean F_obj
-    integral, its collision and unfinished runs against C1's on the same seeds, and whether it passes
-    (no collision run, no more unfinished runs than C1)."""
-    comp = next(c for c in results["comparisons"] if c["policy"] == "model" and c["baseline"] == "c1")
+    integral, its collision and unfinished runs against its base controller's (``--residual-base``:
+    C1 or ``c1_escape``) on the same seeds, and whether it passes (no collision run, no more
+    unfinished runs than the base)."""
+    base = results["config"]["train"].get("residual_base", "c1")  # the controller the residual corrects
+    comp = next(c for c in results["comparisons"] if c["policy"] == "model" and c["baseline"] == base)
     f = comp["metrics"]["f_obj_integral"]
     collisions, unfinished = comp["collision_runs"]["policy"], comp["unfinished_runs"]
     return {
         "steps": results["config"]["model_steps"],
         "f_obj_mean": f["mean"],
-        "c1_f_obj_mean": f["baseline_mean"],
+        "base": base,
+        "base_f_obj_mean": f["baseline_mean"],
         "ratio_of_means": f["ratio_of_means"],
         "collision_runs": collisions,
         "unfinished_runs": unfinished["policy"],
-        "c1_unfinished_runs": unfinished["baseline"],
+        "base_unfinished_runs": unfinished["baseline"],
         "passes": collisions == 0 and unfinished["policy"] <= unfinished["baseline"],
     }
 
@@ -622,7 +633,7 @@ def select_model(a: Args, steps: int) -> dict:
     chosen = min(passing, key=lambda c: c["f_obj_mean"]) if passing else None
     selection = {
         "rule": "lowest mean F_obj integral on the validation seeds among evaluations with no collision run "
-        "and no more unfinished runs than C1; the final weights if none passes",
+        f"and no more unfinished runs than the base controller ({a.residual_base}); the final weights if none passes",
         "validation_seeds": [VALIDATION_SEEDS[0], VALIDATION_SEEDS[a.eval_seeds - 1]],
         "chosen": chosen["weights"] if chosen else os.path.join("checkpoints", "last.zip"),
         "chosen_steps": chosen["steps"] if chosen else steps,

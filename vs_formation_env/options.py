@@ -18,8 +18,12 @@ from .config import FIELD_NAMES, check_choice, check_int, check_number, reject_u
 from .controllers import C1Gains
 from .observation import ObsLayout
 
-#: ``absolute``: the action is (v, w); ``residual``: a correction added to C1's action.
+#: ``absolute``: the action is (v, w); ``residual``: a correction added to the base controller's action.
 ACTION_MODES = ("absolute", "residual")
+
+#: The scripted controllers a residual can correct (``EnvOptions.residual_base``): the paper's C1, or
+#: C1 with the scripted escape from the potential field's deadlock (``controllers.C1EscapePolicy``).
+RESIDUAL_BASES = ("c1", "c1_escape")
 
 
 def _declare(kind: str, help: str, default: Any = dataclasses.MISSING, **meta) -> Any:
@@ -59,6 +63,14 @@ class EnvOptions:
     )
     # The ranges of the weights are bounds that keep every reward finite.
     residual_scale: float = _number(0.3, 0.0, 10.0, "Fraction of (v_max, w_max) that a full residual action adds.")
+    residual_base: str = _choice(
+        "c1",
+        RESIDUAL_BASES,
+        "The scripted controller the env runs beside the policy: a residual is added to its action, the shield "
+        "hands a robot to it, and include_c1_action observes it. 'c1': the paper's C1; 'c1_escape': C1 with "
+        "the scripted escape from the potential field's deadlock (a zero residual is that controller bit for bit). "
+        "The observation's reference is C1's in both.",
+    )
     terminate_on_collision: bool = _switch(True, "End the episode for every robot at the first collision.")
     collision_penalty: float = _number(
         10.0, 0.0, 1e6, "Penalty given to a robot that collides (once, at the step it happens)."

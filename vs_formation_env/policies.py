@@ -74,18 +74,19 @@ def build_policy(spec: str, **kwargs) -> Any:
 class ScriptedPolicy:
     """``act(observations) -> actions`` for a :class:`FormationParallelEnv`, bound to that env.
 
-    ``c1`` returns the env's own C1 action (the controller whose reference the
-    observations carry, with the env's gains); any other registered policy runs
+    The env's own base controller (``c1``, or ``c1_escape`` with ``residual_base="c1_escape"``)
+    returns the env's action of it (with the env's gains); any other registered policy runs
     on the env's simulator, reset at the start of each episode. In residual
     mode the returned action is the residual that gives the policy's (v, w):
-    zero for ``c1``, which reproduces C1 exactly.
+    zero for the base, which reproduces it exactly.
     """
 
     def __init__(self, name: str, env, **kwargs):
         if name not in POLICIES:
             raise ValueError(f"scripted policy must be one of {', '.join(POLICIES)}; got {name!r}")
         self.name, self.env = name, env.unwrapped if hasattr(env, "unwrapped") else env
-        self._policy = None if name == "c1" else POLICIES[name](**kwargs)
+        # the env's own base controller (C1 by default, EnvOptions.residual_base) is the env's action
+        self._policy = None if name == self.env.options.residual_base else POLICIES[name](**kwargs)
         self._epoch = -1  # the simulator's reset count the policy was last reset at
 
     def act(self, observations=None) -> dict:
