@@ -53,7 +53,7 @@ import numpy as np
 
 import vs_formation_env as vfe
 from vs_formation_env.config import FIELD_NAMES, NONE_DEFAULT, PATH_LAWS, law_choice
-from vs_formation_env.io import FolderBusy, folder_lock, replaced_folder, write_json, write_text
+from vs_formation_env.io import FolderError, folder_lock, replaced_folder, write_json, write_text
 from vs_formation_env.metrics import METRIC_NAMES
 from vs_formation_env.policies import POLICIES, build_policy, policy_factory
 
@@ -546,7 +546,29 @@ def check_out(path: str) -> None:
 
 
 def main(argv=None) -> int:
+    """The CLI: exit code 0, 2 for a usage error or a busy or unwritable ``--out`` (one line), 130 on
+    Ctrl-C (one line saying whether ``--out`` holds the old set of files or this run's whole)."""
     args = build_parser().parse_args(argv)
+    held: dict = {}  # the identity of --out once this run holds its lock
+    try:
+        return _main(args, held)
+    except KeyboardInterrupt:  # the folder is swapped whole or not at all (replaced_folder holds Ctrl-C back)
+        swapped = "out" in held and _identity(args.out) != held["out"]
+        now = "holds this run's results, whole" if swapped else "left as it was"
+        print(f"interrupted; {args.out} {now}", file=sys.stderr)
+        return 130
+
+
+def _identity(path: str) -> tuple | None:
+    """The folder ``path`` is (device and inode, through symlinks), or None: a swap makes it another."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
+def _main(args, held: dict) -> int:
     if args.no_figures:
         args.figures = "none"
     try:
@@ -572,7 +594,8 @@ def main(argv=None) -> int:
         "vs_formation_env": vfe.__version__,
     }
     try:
-        with folder_lock(args.out):  # --paper adds its own comparisons: set 1's C2 and set 2's P2
+        with folder_lock(args.out):  # held for the run; --paper adds its own comparisons: set 1's C2 and set 2's P2
+            held["out"] = _identity(args.out)
             run_and_write(
                 jobs,
                 args.out,
@@ -583,7 +606,7 @@ def main(argv=None) -> int:
                 paper=args.paper,
                 baseline=args.baseline,
             )
-    except FolderBusy as exc:
+    except FolderError as exc:  # another writer holds --out, or its place cannot be written
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -1,6 +1,7 @@
 """Determinism across processes, and files that survive a writer killed mid-write."""
 
 import hashlib
+import json
 import os
 import signal
 import subprocess
@@ -188,3 +189,116 @@ def test_sigkill_mid_run_leaves_the_old_folder(tmp_path):
     assert _snapshot(out) == before
     assert subprocess.run(cmd + ["--policy", "zero"], cwd=root, timeout=300).returncode == 0  # cleans up
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["out"]
+
+
+# ---- one lock per real output folder, leftovers, Ctrl-C ---------------------------------------
+EVALUATE = ["--quiet", "--no-figures", "--policy", "zero"]  # one run of paper_set1: the cheapest evaluation
+
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_the_lock_is_the_real_folder_s_so_a_symlink_to_it_is_refused(tmp_path, capsys):
+    from baselines import evaluate
+    from vs_formation_env.io import FolderBusy, folder_lock
+
+    real, link = tmp_path / "real", tmp_path / "link"
+    link.symlink_to(real, target_is_directory=True)  # dangling until the folder is made
+    with folder_lock(link) as held:
+        assert held == str(real)
+        with pytest.raises(FolderBusy, match="another run is writing"):
+            with folder_lock(real):
+                pass
+        assert evaluate.main(["--out", str(link), *EVALUATE]) == 2
+        line = _one_line(capsys.readouterr().err)
+        assert "another run is writing" in line and repr(str(real)) in line  # the folder it resolves to
+    assert not real.exists() and link.is_symlink()  # nothing was written
+
+
+def test_a_symlinked_out_stays_a_symlink_and_its_folder_is_replaced(tmp_path, capsys):
+    from baselines import evaluate
+
+    real, link = tmp_path / "real", tmp_path / "link"
+    link.symlink_to(real, target_is_directory=True)
+    for _ in range(2):  # the second run replaces the folder the link points to, not the link
+        assert evaluate.main(["--out", str(link), *EVALUATE]) == 0
+        assert link.is_symlink() and os.readlink(link) == str(real)
+        assert (real / "results.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".real.lock", "link", "real"]
+
+
+def test_leftovers_of_a_killed_swap_are_recovered_at_the_next_start_and_said(tmp_path, capsys):
+    from vs_formation_env.io import FolderBusy, folder_lock
+
+    out = tmp_path / "out"
+    old, new = tmp_path / ".out.old-abc123", tmp_path / ".out.new-def456"  # killed between the renames
+    old.mkdir()
+    (old / "results.json").write_text("{}")
+    new.mkdir()
+    with folder_lock(out):
+        line = _one_line(capsys.readouterr().err)
+        assert (out / "results.json").read_text() == "{}"  # the old set is back, whole
+        assert line.startswith(f"note: restored {str(out)!r} from '.out.old-abc123'")
+        assert "removed 1 leftover copy beside it (.out.new-def456)" in line
+        # a leftover beside a folder that another writer holds is that writer's: left alone
+        (tmp_path / ".out.new-live").mkdir()
+        with pytest.raises(FolderBusy):
+            with folder_lock(out):
+                pass
+        assert (tmp_path / ".out.new-live").is_dir()
+    # killed after the new set was in: the folder stays, both copies beside it go
+    (tmp_path / ".out.old-x").mkdir()
+    with folder_lock(out):
+        line = _one_line(capsys.readouterr().err)
+    assert f"removed 2 leftover copies beside {str(out)!r} (.out.new-live, .out.old-x)" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
+    with folder_lock(out):  # nothing left: nothing said
+        pass
+    assert capsys.readouterr().err == ""
+
+
+def test_ctrl_c_in_evaluate_is_one_line_and_the_folder_is_old_or_whole(tmp_path, monkeypatch, capsys):
+    from baselines import evaluate
+    from vs_formation_env import io
+
+    out = tmp_path / "out"
+    assert evaluate.main(["--out", str(out), "--quiet", "--no-figures", "--policy", "c1"]) == 0
+    before = _snapshot(out)
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    write_text = evaluate.write_text
+    for where, fn in (("run_job", interrupt), ("write_text", interrupt)):  # while running; mid-write
+        monkeypatch.setattr(evaluate, where, fn)
+        assert evaluate.main(["--out", str(out), *EVALUATE]) == 130
+        assert _one_line(capsys.readouterr().err) == f"interrupted; {out} left as it was"
+        assert _snapshot(out) == before
+        assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]  # no half-written copy
+        monkeypatch.undo()
+    # Ctrl-C between the two renames of the swap is held back until the new set is in
+    replace = os.replace
+
+    def replace_then_interrupt(src, dst):
+        replace(src, dst)
+        if os.path.basename(dst).startswith(".out.old-"):  # the old set is aside, the new one not yet in
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(io.os, "replace", replace_then_interrupt)
+    monkeypatch.setattr(evaluate, "write_text", write_text)
+    assert evaluate.main(["--out", str(out), *EVALUATE]) == 130
+    assert _one_line(capsys.readouterr().err) == f"interrupted; {out} holds this run's results, whole"
+    assert {r["policy"] for r in json.loads((out / "results.json").read_text())["runs"]} == {"zero"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.lock", "out"]
+
+
+@pytest.mark.parametrize("out", ["/proc/vfe_out", "/proc/vfe_no_such/out"])
+def test_an_out_where_nothing_can_be_written_is_one_line(out, capsys):
+    from baselines import evaluate
+
+    assert evaluate.main(["--out", out, *EVALUATE]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line.startswith("error: cannot ") and repr(out) in line

@@ -20,6 +20,7 @@ import os
 import sys
 
 from baselines.evaluate import UsageError, check_out, parse_seeds
+from vs_formation_env.io import FolderError, folder_lock
 from vs_formation_env.mlp import MlpPolicy
 from vs_formation_env.scenarios import SPLITS, TEST_SEEDS
 
@@ -95,9 +96,13 @@ def main(argv=None) -> int:
     except (CheckpointError, UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    runs = evaluate_model(
-        model, train_args, args.out, seeds=seeds, figures=not args.no_figures, task=task, split=split, quiet=args.quiet
-    )
+    try:
+        with folder_lock(args.out):  # one writer per output folder, as every CLI that writes one
+            figures = not args.no_figures
+            runs = evaluate_model(model, train_args, args.out, seeds, figures, task, split, quiet=args.quiet)
+    except FolderError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.quiet:
         print(f"{len(runs)} runs written to {args.out}")
     return 0
