@@ -75,6 +75,7 @@ DOCUMENTED_DEFAULTS = {
         "num_env_runners": 2,
         "num_envs_per_runner": 1,
         "address": None,
+        "connect_timeout": 15.0,
         "residual_scale": 2.0,
         "decision_period": 10,
         "dt": 0.01,

@@ -217,6 +217,102 @@ def test_bad_hyper_parameters_exit_2_before_anything_is_written(tmp_path, capsys
     assert not out.exists()
 
 
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_a_second_writer_of_a_run_folder_is_refused_by_path_symlink_or_resume(tmp_path, capsys):
+    from train import rllib_ppo
+    from vs_formation_env.io import folder_lock
+
+    out, link = tmp_path / "run", tmp_path / "link"
+    link.symlink_to(out, target_is_directory=True)
+    _saved_run(out)
+    (out / "checkpoints" / "last.zip").write_bytes(b"x")
+    with folder_lock(out):  # a run writing the folder
+        before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+        for flags in ([], ["--force"], ["--resume"]):
+            for target in (out, link):
+                assert residual_ppo.main(SMALL + flags + ["--out", str(target)]) == 2
+                assert "another run is writing" in _one_line(capsys.readouterr().err)
+        for target in (out, link):  # train.rllib_ppo takes the lock before it needs Ray
+            assert rllib_ppo.main(["--out", str(target), "--force"]) == 2
+            assert "another run is writing" in _one_line(capsys.readouterr().err)
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before  # nothing written
+    assert (out / "checkpoints" / "last.zip").read_bytes() == b"x"
+
+
+def test_the_lock_is_held_for_the_whole_training_run(tmp_path, monkeypatch):
+    from vs_formation_env.io import FolderBusy, folder_lock
+
+    seen = []
+
+    def train_under_test(a):  # where the run trains: another writer must be refused all along
+        with pytest.raises(FolderBusy):
+            with folder_lock(a.out):
+                pass
+        seen.append(a.out)
+        return 0
+
+    monkeypatch.setattr(residual_ppo, "_train", train_under_test)
+    assert residual_ppo.main(SMALL + ["--out", str(tmp_path / "run")]) == 0
+    assert seen == [str(tmp_path / "run")]
+    with folder_lock(tmp_path / "run"):  # released at the end
+        pass
+
+
+@pytest.mark.parametrize("trainer", ["train.residual_ppo", "train.rllib_ppo"])
+def test_resume_and_force_together_are_refused(trainer, tmp_path, capsys):
+    from train import rllib_ppo
+
+    module = residual_ppo if trainer == "train.residual_ppo" else rllib_ppo
+    assert module.main(["--resume", "--force", "--out", str(tmp_path / "run")]) == 2
+    assert _one_line(capsys.readouterr().err) == (
+        "error: --resume and --force exclude each other: continue the run, or start it afresh"
+    )
+    assert list(tmp_path.iterdir()) == []  # refused before anything, the lock file included
+
+
+@pytest.mark.parametrize(
+    "content, says",
+    [
+        (b'{"seed": 0', "is not valid JSON (Expecting ',' delimiter: line 1 column 11 (char 10))"),
+        (b"[1, 2]", "holds an array, not an object of the run's flags"),
+        (b"null", "holds null, not an object of the run's flags"),
+        (b"\xff\xfe{}", "is not valid JSON ("),
+    ],
+    ids=["cut short", "an array", "null", "not UTF-8"],
+)
+def test_a_corrupt_or_non_object_config_json_on_resume_is_named(content, says, tmp_path, capsys):
+    from train import rllib_ppo
+
+    out = tmp_path / "run"
+    _saved_run(out)
+    (out / "checkpoints" / "last.zip").write_bytes(b"x")
+    (out / "config.json").write_bytes(content)
+    assert residual_ppo.main(SMALL + ["--out", str(out), "--resume"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line.startswith(f"error: --resume: {str(out / 'config.json')!r} ") and says in line
+    rllib = tmp_path / "rllib"  # a train.rllib_ppo run folder with a checkpoint
+    (rllib / "checkpoints" / "iter_000001").mkdir(parents=True)
+    (rllib / "checkpoints" / "iter_000001" / "rllib_checkpoint.json").write_text("{}")
+    (rllib / "checkpoints" / "last.json").write_text('{"checkpoint": "iter_000001"}')
+    (rllib / "config.json").write_bytes(content)
+    assert rllib_ppo.main(["--out", str(rllib), "--resume"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line.startswith(f"error: --resume: {str(rllib / 'config.json')!r} ") and says in line
+    assert (out / "config.json").read_bytes() == content == (rllib / "config.json").read_bytes()
+
+
+@pytest.mark.parametrize("out", ["/proc/vfe_run", "/proc/vfe_no_such/run"])
+def test_training_into_an_out_where_nothing_can_be_written_is_one_line(out, capsys):
+    assert residual_ppo.main(SMALL + ["--out", out]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert line.startswith("error: cannot ") and repr(out) in line
+
+
 def test_out_that_is_a_file(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")

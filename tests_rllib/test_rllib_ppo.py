@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
 import time
@@ -165,6 +166,35 @@ def test_an_existing_run_is_refused_without_resume_or_force(run, capsys):
 def test_the_default_task_is_train_residual_ppo_s():
     """Both trainers train the same task unless told otherwise (train.rllib_ppo takes the defaults)."""
     assert rllib_ppo.task_of(rllib_ppo.Args()) == residual_ppo.task_of(residual_ppo.Args())
+
+
+def test_an_address_that_answers_but_is_no_cluster_gives_up_after_the_timeout(tmp_path):
+    """A port that accepts TCP connections but speaks no Ray: ray.init alone waits there for ever."""
+    old = tmp_path / "run" / "checkpoints"  # a run that --force would start afresh
+    old.mkdir(parents=True)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(16)
+        port = s.getsockname()[1]
+        flags = ["--address", f"127.0.0.1:{port}", "--connect-timeout", "3", "--force", "--out", str(old.parent)]
+        proc = cli("train.rllib_ppo", *SMALL, *flags, timeout=120)
+    assert proc.returncode == 2, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert proc.stderr.strip().splitlines() == [
+        f"error: --address 127.0.0.1:{port}: 127.0.0.1:{port} accepts connections but Ray did not connect within "
+        "3 s (--connect-timeout); is a Ray cluster's head there (`ray start --head`)?"
+    ]
+    assert old.is_dir()  # --force deletes nothing before Ray runs
+
+
+def test_a_second_resume_of_a_run_is_refused_while_the_first_runs(run, capsys):
+    from vs_formation_env.io import folder_lock
+
+    out, _ = run
+    with folder_lock(out):  # the first
+        assert rllib_ppo.main(["--out", out, "--resume", "--total-timesteps", "1200"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: another run is writing") and len(err.splitlines()) == 1
+    assert not ray.is_initialized()
 
 
 def test_a_mistyped_number_is_argparse_s_error():

@@ -15,7 +15,9 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import json
 import math
+import os
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,7 +26,7 @@ from typing import Any
 from vs_formation_env.config import SCENARIO_RANGES, Scenario, check_number
 from vs_formation_env.options import OPTION_NAMES, EnvOptions, check_option, declaration, option_default, option_help
 
-from .policy import flag
+from .policy import CONFIG_NAME, flag
 
 #: Scenario fields a trainer sets for every training field (the scenario overrides of its task), with
 #: their help; their defaults are the :class:`~vs_formation_env.config.Scenario` field's, their ranges
@@ -219,6 +221,33 @@ def build_parser(cls, prog: str, doc: str, suppress_defaults: bool = False) -> a
         kind = _type(f.name) if "task" in f.metadata else type(default)
         add_flag(ap, f.name, default, f.metadata.get("help", docs.get(f.name)), kind, suppress_defaults)
     return ap
+
+
+def check_resume_or_force(a) -> None:
+    """``--resume`` and ``--force`` together: a ValueError (continue the run, or start it afresh)."""
+    if a.resume and a.force:
+        raise ValueError("--resume and --force exclude each other: continue the run, or start it afresh")
+
+
+#: How JSON names the kind of each value ``json.load`` returns.
+_JSON_KINDS = {list: "an array", str: "a string", int: "a number", float: "a number", bool: "true or false"}
+
+
+def read_saved_config(out: str) -> dict:
+    """The run's saved ``<out>/config.json`` (its flags), for ``--resume``: a ValueError naming the
+    file if it cannot be read, is not JSON (cut short, corrupt) or holds no JSON object."""
+    path = os.path.join(out, CONFIG_NAME)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            saved = json.load(fh)
+    except OSError as exc:
+        raise ValueError(f"--resume: cannot read {path!r}: {exc.strerror}") from None
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise ValueError(f"--resume: {path!r} is not valid JSON ({exc}); the run's flags cannot be read") from None
+    if not isinstance(saved, dict):
+        kind = "null" if saved is None else _JSON_KINDS.get(type(saved), type(saved).__name__)
+        raise ValueError(f"--resume: {path!r} holds {kind}, not an object of the run's flags")
+    return saved
 
 
 def keep_saved_flags(args, given: set[str], saved: dict):

@@ -15,7 +15,8 @@ evaluated), and at the end ``model.zip`` (the evaluated weights chosen on the va
 ``--select``; the final weights are ``checkpoints/last.zip``) with ``eval_final/`` (its evaluation
 on the test seeds) beside it. Ctrl-C and SIGTERM save ``checkpoints/last.zip`` first (as does an
 error after the first update). An ``--out`` that holds a run is refused without ``--resume``
-(which refuses changed flags) or ``--force``.
+(which refuses changed flags) or ``--force`` (not both), and a second writer of the folder while a
+run writes it (the same path, a symlink to it, a second ``--resume``) is refused.
 
 SB3 checkpoints are pickles inside zip files: load only checkpoints you trust.
 """
@@ -36,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vs_formation_env.config import check_choice
-from vs_formation_env.io import atomic_path, write_json
+from vs_formation_env.io import FolderError, atomic_path, folder_lock, write_json
 from vs_formation_env.scenarios import LEVELS, SPLITS, TEST_SEEDS, VALIDATION_SEEDS, FieldMixture, parse_random_name
 from vs_formation_env.task import EnvOptions
 
@@ -163,12 +164,9 @@ def parse_args(argv=None) -> Args:
         return args
     given = set(vars(build_parser(suppress_defaults=True).parse_args(argv)))
     try:
-        with open(os.path.join(args.out, CONFIG_NAME), encoding="utf-8") as fh:
-            saved = json.load(fh)
-    except (OSError, ValueError):
-        return args  # check_out says that there is no run to continue
-    if not isinstance(saved, dict):
-        return args
+        saved = cli.read_saved_config(args.out)
+    except ValueError:
+        return args  # check_out says why there is no run to continue
     return cli.keep_saved_flags(args, given, {**BEFORE_THE_FLAG, **saved})
 
 
@@ -212,6 +210,7 @@ BEFORE_THE_FLAG = {
 
 def check_args(a: Args) -> None:
     """Every flag in its range (a ValueError naming the flag and what is allowed), before anything runs."""
+    cli.check_resume_or_force(a)
     cli.check_task_flags(a)
     if a.lr_schedule not in ("constant", "linear"):
         raise ValueError(f"--lr-schedule must be 'constant' or 'linear', got {a.lr_schedule!r}")
@@ -366,9 +365,7 @@ def check_out(a: Args) -> None:
         ckpt = os.path.join(a.out, "checkpoints", "last.zip")
         if not os.path.isfile(ckpt) or not os.path.isfile(config):
             raise ValueError(f"--resume: {a.out!r} holds no run to continue (no config.json and checkpoints/last.zip)")
-        with open(config, encoding="utf-8") as fh:
-            saved = json.load(fh)
-        refuse_changed_flags(a, {**BEFORE_THE_FLAG, **saved}, RESUMABLE)
+        refuse_changed_flags(a, {**BEFORE_THE_FLAG, **cli.read_saved_config(a.out)}, RESUMABLE)
     elif os.path.isfile(config) and not a.force:
         raise ValueError(f"--out {a.out!r} already holds a run; pass --resume to continue it or --force to start over")
 
@@ -644,9 +641,18 @@ def select_model(a: Args, steps: int) -> dict:
 
 
 def train(a: Args) -> int:
+    """Check the flags, then train under the lock of ``--out`` (``vs_formation_env.io.folder_lock``),
+    held to the run's end: a second writer of the folder (the same path, a symlink to it, a second
+    ``--resume``) is refused (:class:`~vs_formation_env.io.FolderBusy`), and ``--out`` is checked
+    under it."""
+    check_args(a)
+    with folder_lock(a.out):
+        return _train(a)
+
+
+def _train(a: Args) -> int:
     import torch
 
-    check_args(a)
     check_out(a)
     torch.set_num_threads(a.torch_threads)
     ckpt = os.path.join(a.out, "checkpoints", "last.zip")
@@ -745,7 +751,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return train(args)
-    except (ValueError, CheckpointError) as exc:
+    except (ValueError, CheckpointError, FolderError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

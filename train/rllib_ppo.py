@@ -17,19 +17,21 @@ Writes under ``--out``: ``config.json`` (every flag and the full task), ``checkp
 whole) with ``RUN/checkpoints/last.json`` naming the newest, and ``train_summary.json``. One progress
 line per iteration. Ctrl-C and SIGTERM save a checkpoint first. An ``--out`` that holds a run is
 refused without ``--resume`` (which refuses changed task and PPO flags) or ``--force`` (which
-deletes its checkpoints). Evaluate with ``python -m train.evaluate --model OUT --out DIR``.
-Checkpoints hold pickles: load only checkpoints you trust. See docs/rllib.md.
+deletes its checkpoints), and a second writer of the folder while a run writes it is refused.
+``--address`` is checked before Ray starts, every wait bounded by ``--connect-timeout``. Evaluate
+with ``python -m train.evaluate --model OUT --out DIR``. Checkpoints hold pickles: load only
+checkpoints you trust. See docs/rllib.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import importlib.util
 import json
 import math
 import os
-import re
 import shutil
 import signal
 import sys
@@ -38,12 +40,22 @@ import time
 
 import numpy as np
 
-from vs_formation_env.io import write_json
+from vs_formation_env.io import FolderError, folder_lock, write_json
 
 from . import cli
 from .cli import Terminated, on_sigterm, task_of
 from .policy import CONFIG_NAME, check_training_scenario, flag, refuse_changed_flags
-from .rllib_run import CHECKPOINTS, LAST_NAME, MODULE_ID, PROGRESS_NAME, RLLIB_MARKER, Args
+from .rllib_run import (
+    CHECKPOINTS,
+    LAST_NAME,
+    MODULE_ID,
+    PROGRESS_NAME,
+    RLLIB_MARKER,
+    Args,
+    check_address,
+    exit_after,
+    parse_address,
+)
 
 #: The env name registered with Ray Tune's registry.
 ENV_NAME = "vs_formation_parallel"
@@ -56,6 +68,7 @@ RESUMABLE = frozenset(
         "num_env_runners",
         "num_envs_per_runner",
         "address",
+        "connect_timeout",
         "checkpoint_freq",
         "out",
         "resume",
@@ -81,9 +94,6 @@ PPO_RANGES = {
     "log_std_init": (-20.0, 2.0, False),
 }
 
-#: 'auto', 'local', 'HOST:PORT' or 'ray://HOST:PORT'
-_ADDRESS = re.compile(r"^(auto|local|(ray://)?[A-Za-z0-9_.\-]+:\d{1,5})$")
-
 
 def check_args(a: Args) -> None:
     """Every flag in its range (a ValueError naming the flag and what is allowed), before Ray starts."""
@@ -102,10 +112,9 @@ def check_args(a: Args) -> None:
     cli.check_ranges(a, PPO_RANGES)
     if not a.net_arch or any(not isinstance(n, int) or not 1 <= n <= 4096 for n in a.net_arch):
         raise ValueError(f"--net-arch must be one or more layer sizes in [1, 4096], got {a.net_arch!r}")
-    if a.address is not None and not _ADDRESS.match(a.address):
-        raise ValueError(f"--address must be 'auto', 'local', 'HOST:PORT' or 'ray://HOST:PORT', got {a.address!r}")
-    if a.resume and a.force:
-        raise ValueError("--resume and --force exclude each other: continue the run, or start it afresh")
+    parse_address(a.address)
+    cli.check_ranges(a, {"connect_timeout": (0.0, 300.0, True)})
+    cli.check_resume_or_force(a)
     if not a.out:
         raise ValueError("--out must name a folder")
     _check_scenario(a)
@@ -182,8 +191,7 @@ def check_out(a: Args) -> None:
             raise ValueError(
                 f"--resume: {a.out!r} holds no run to continue (no config.json and checkpoints/{LAST_NAME})"
             )
-        with open(config, encoding="utf-8") as fh:
-            saved = json.load(fh)
+        saved = cli.read_saved_config(a.out)
         if saved.get("trainer") != "rllib":
             raise ValueError(f"--resume: {a.out!r} holds a run of another trainer, not train.rllib_ppo")
         refuse_changed_flags(a, saved, RESUMABLE)
@@ -252,12 +260,14 @@ def _to_shared(agent_id, *args, **kwargs) -> str:
     return MODULE_ID
 
 
-def _start_ray(a: Args):
+def _start_ray(a: Args, address: str | None):
+    """``ray.init``: a new local Ray (``address`` None), or the cluster at ``address`` (checked by
+    ``rllib_run.check_address``), given ``--connect-timeout`` to connect before the run ends with one line."""
     import logging
 
     import ray
 
-    if a.address in (None, "local"):
+    if address is None:
         cores = os.cpu_count() or 1
         if a.num_env_runners > cores:
             print(
@@ -273,7 +283,15 @@ def _start_ray(a: Args):
             logging_level=logging.WARNING,
         )
     else:
-        ray.init(address=a.address, logging_level=logging.WARNING)
+        watchdog = exit_after(
+            a.connect_timeout,
+            f"error: --address {a.address}: {address} accepts connections but Ray did not connect within "
+            f"{a.connect_timeout:g} s (--connect-timeout); is a Ray cluster's head there (`ray start --head`)?",
+        )
+        try:
+            ray.init(address=address, logging_level=logging.WARNING)
+        finally:
+            watchdog.cancel()
 
 
 def _counts(result: dict) -> tuple[int, int]:
@@ -332,9 +350,10 @@ def save_checkpoint(algo, a: Args, agent_steps: int, env_steps: int) -> str:
     return final
 
 
-def train(a: Args) -> int:
-    check_args(a)
-    check_out(a)
+def train(a: Args, address: str | None = None) -> int:
+    """Train; :func:`main` checks the flags and ``--out`` first, and holds ``--out``'s lock for the run.
+
+    :param address: what ``rllib_run.check_address`` made of ``--address`` (None: a local Ray)."""
     import torch
 
     torch.set_num_threads(a.torch_threads)
@@ -343,11 +362,7 @@ def train(a: Args) -> int:
     if int(done0.get("agent_steps", 0)) >= a.total_timesteps:
         print(f"{a.out} is trained to {done0['agent_steps']} agent-steps already: raise --total-timesteps to go on")
         return 0
-    if a.force and os.path.isdir(_ckpt_root(a)):
-        shutil.rmtree(_ckpt_root(a))
-    os.makedirs(a.out, exist_ok=True)
-
-    if a.address in (None, "local"):
+    if address is None:
         # A local Ray binds to loopback only (read when ray is first imported): nothing of it is
         # reachable from other machines, and none of its traffic leaves this one.
         os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
@@ -356,10 +371,13 @@ def train(a: Args) -> int:
 
     from .rllib_policy import make_env
 
-    _start_ray(a)
+    _start_ray(a, address)
     algo = None
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
+        if a.force and os.path.isdir(_ckpt_root(a)):  # once Ray runs: a cluster that never answers deletes nothing
+            shutil.rmtree(_ckpt_root(a))
+        os.makedirs(a.out, exist_ok=True)
         register_env(ENV_NAME, make_env)
         config = build_config(a, resume_seed(a, int(done0.get("agent_steps", 0))))
         algo = config.build_algo()
@@ -429,27 +447,33 @@ def parse_args(argv=None) -> Args:
 
 
 def _read_config(out: str) -> dict:
+    """The run's config.json, or {} (check_out says what is wrong with it)."""
     try:
-        with open(os.path.join(out, CONFIG_NAME), encoding="utf-8") as fh:
-            config = json.load(fh)
-    except (OSError, ValueError):
+        return cli.read_saved_config(out)
+    except ValueError:
         return {}
-    return config if isinstance(config, dict) else {}
 
 
 def main(argv=None) -> int:
+    """The CLI: the flags and ``--address`` checked (every wait on a cluster bounded by
+    ``--connect-timeout``), then ``--out`` locked (``vs_formation_env.io.folder_lock``) for the whole
+    run, so that a second writer of the folder (the same path, a symlink to it, a second
+    ``--resume``) is refused, and checked under the lock; a mistake is one line and exit code 2."""
     args = parse_args(argv)
-    try:
-        check_args(args)
-        check_out(args)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    missing = [m for m in ("ray", "torch") if importlib.util.find_spec(m) is None]
-    if missing:
-        print(f'error: RLlib training needs {", ".join(missing)}: pip install -e ".[rllib]"', file=sys.stderr)
-        return 2
-    return train(args)
+    with contextlib.ExitStack() as held:
+        try:
+            check_args(args)
+            address = check_address(args.address, args.connect_timeout)
+            held.enter_context(folder_lock(args.out))
+            check_out(args)
+        except (ValueError, FolderError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        missing = [m for m in ("ray", "torch") if importlib.util.find_spec(m) is None]
+        if missing:
+            print(f'error: RLlib training needs {", ".join(missing)}: pip install -e ".[rllib]"', file=sys.stderr)
+            return 2
+        return train(args, address)
 
 
 if __name__ == "__main__":

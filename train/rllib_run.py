@@ -1,4 +1,5 @@
-"""A ``train.rllib_ppo`` run as data: its flags (:class:`Args`) and the layout of its folder.
+"""A ``train.rllib_ppo`` run as data: its flags (:class:`Args`), the layout of its folder, and the
+Ray address it joins, checked before Ray starts (:func:`check_address`).
 
 Both ``train.rllib_ppo`` (which writes runs) and ``train.rllib_policy`` (which reads them back)
 import this module, and it imports neither: it needs no Ray.
@@ -6,6 +7,12 @@ import this module, and it imports neither: it needs no Ray.
 
 from __future__ import annotations
 
+import os
+import re
+import socket
+import sys
+import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from .cli import task_field
@@ -36,6 +43,9 @@ class Args:
     address: str | None = None
     """Ray cluster to join: 'auto' (the cluster this machine joined with `ray start`), 'HOST:PORT'
     or 'ray://HOST:10001' (Ray Client); 'local' or none: start a local Ray on this machine's cores."""
+    connect_timeout: float = 15.0
+    """Seconds a cluster given by --address has to answer (a plain TCP connection first, then Ray's
+    own) before the run gives up with one line; (0, 300]."""
     # the task flags: their defaults (the training recipe's or the env options'), ranges and help are train.cli's
     residual_scale: float = task_field("residual_scale")
     decision_period: int = task_field("decision_period")
@@ -89,3 +99,125 @@ class Args:
 def args_from_config(config: dict) -> Args:
     """The :class:`Args` of a saved ``config.json`` (keys it does not know are left out)."""
     return Args(**{k: v for k, v in config.items() if k in Args.__dataclass_fields__})
+
+
+# ---- the Ray address, checked without Ray ---------------------------------------------------------
+#: 'auto', 'local', 'HOST:PORT' or 'ray://HOST:PORT'
+_ADDRESS = re.compile(r"^(?:auto|local|(?P<client>ray://)?(?P<host>[A-Za-z0-9_.\-]+):(?P<port>\d{1,5}))$")
+#: What to do when no cluster answers, said at the end of each such error.
+_START_ONE = "start one with `ray start --head` (on its head machine), or leave --address out for a local Ray"
+
+
+@dataclass(frozen=True)
+class RayAddress:
+    """A parsed ``--address``: ``kind`` 'local' (start a Ray on this machine), 'auto' (the cluster
+    this machine joined), 'gcs' (``HOST:PORT``, a cluster's head) or 'client' (``ray://HOST:PORT``,
+    Ray Client); ``text`` as given."""
+
+    kind: str
+    text: str
+    host: str = ""
+    port: int = 0
+
+
+def parse_address(text: str | None, label: str = "--address") -> RayAddress:
+    """``--address`` (None: local) as a :class:`RayAddress`: a ValueError naming ``label`` and what
+    is allowed for anything else, a port out of 1-65535, or a port after 'local' or 'auto'."""
+    if text is None or text in ("local", "auto"):
+        return RayAddress(text or "local", text or "local")
+    m = _ADDRESS.match(text) if isinstance(text, str) else None
+    if m is None:
+        raise ValueError(f"{label} must be 'auto', 'local', 'HOST:PORT' or 'ray://HOST:PORT', got {text!r}")
+    host, port = m["host"], int(m["port"])
+    if host in ("local", "auto"):
+        raise ValueError(f"{label} {text!r}: {host!r} takes no port; a cluster's address is HOST:PORT")
+    if not 1 <= port <= 65535:
+        raise ValueError(f"{label} {text!r}: the port must be in 1-65535, got {port}")
+    return RayAddress("client" if m["client"] else "gcs", text, host, port)
+
+
+def ray_address_file(environ: Mapping[str, str] | None = None) -> str:
+    """Where ``ray start`` records the address of the cluster this machine joined, as Ray reads it
+    for 'auto': ``ray_current_cluster`` in Ray's temporary folder (``$RAY_TMPDIR/ray``, on Linux
+    ``$TMPDIR/ray``, else ``/tmp/ray``)."""
+    env = os.environ if environ is None else environ
+    base = env.get("RAY_TMPDIR") or (env.get("TMPDIR") if sys.platform.startswith("linux") else None) or "/tmp"
+    return os.path.join(base, "ray", "ray_current_cluster")
+
+
+def auto_address(environ: Mapping[str, str] | None = None) -> tuple[str, str] | None:
+    """The cluster 'auto' means, as Ray finds it: ``(address, where it was found)`` from
+    ``RAY_ADDRESS``, else from :func:`ray_address_file`, else None. (Ray falls back on any local
+    process that looks like a cluster's head, found by scanning processes; this reads no processes.)"""
+    env = os.environ if environ is None else environ
+    given = env.get("RAY_ADDRESS", "")
+    if given and given != "auto":
+        return given, "RAY_ADDRESS"
+    path = ray_address_file(env)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            found = fh.read().strip()
+    except OSError:
+        return None
+    return (found, path) if found else None
+
+
+def probe(host: str, port: int, timeout: float) -> str | None:
+    """Whether something at ``host:port`` accepts a TCP connection within ``timeout`` seconds, name
+    lookup included: None if it does, else why not in a few words ('connection refused', 'no answer
+    within 15 s', "cannot resolve host 'x'")."""
+    said: list[str | None] = []
+
+    def attempt() -> None:
+        try:
+            with socket.create_connection((host, port), timeout=timeout):
+                said.append(None)
+        except socket.gaierror:
+            said.append(f"cannot resolve host {host!r}")
+        except TimeoutError:
+            said.append(f"no answer within {timeout:g} s")
+        except OSError as exc:
+            said.append((exc.strerror or str(exc)).lower())
+
+    worker = threading.Thread(target=attempt, daemon=True)  # a name lookup takes no timeout of its own
+    worker.start()
+    worker.join(timeout)
+    return said[0] if said else f"no answer within {timeout:g} s"
+
+
+def check_address(text: str | None, timeout: float, environ: Mapping[str, str] | None = None) -> str | None:
+    """``--address`` checked before Ray starts, every wait bounded by ``timeout`` seconds: the address
+    to give ``ray.init`` (None: start a local Ray), or a ValueError of one line naming the address,
+    why nothing answers there and what to run. 'auto' is resolved as Ray resolves it
+    (:func:`auto_address`); a cluster's address must accept a TCP connection (:func:`probe`)."""
+    address = parse_address(text)
+    if address.kind == "local":
+        return None
+    label = f"--address {address.text}"
+    if address.kind == "auto":
+        found = auto_address(environ)
+        if found is None:
+            where = ray_address_file(environ)
+            raise ValueError(f"{label}: no Ray cluster on this machine (no RAY_ADDRESS, no {where}); {_START_ONE}")
+        resolved, source = found
+        address = parse_address(resolved, label=f"{label} (from {source})")
+        label += f" ({address.text}, from {source})"
+    why = probe(address.host, address.port, timeout)
+    if why is not None:
+        raise ValueError(f"{label}: {why}: no Ray cluster answers there; {_START_ONE}")
+    return address.text
+
+
+def exit_after(seconds: float, line: str):
+    """A watchdog for a call that may wait without end (``ray.init`` on an address that answers but
+    is no Ray cluster): after ``seconds`` it prints ``line`` to stderr and ends the process with exit
+    code 2. Returns the timer; ``cancel()`` it once the call is back."""
+
+    def expire() -> None:
+        print(line, file=sys.stderr, flush=True)
+        os._exit(2)
+
+    timer = threading.Timer(seconds, expire)
+    timer.daemon = True
+    timer.start()
+    return timer
