@@ -302,3 +302,46 @@ def test_an_out_where_nothing_can_be_written_is_one_line(out, capsys):
     assert evaluate.main(["--out", out, *EVALUATE]) == 2
     line = _one_line(capsys.readouterr().err)
     assert line.startswith("error: cannot ") and repr(out) in line
+
+
+# ---- a threading layer that does not survive fork ----------------------------------------------
+def test_a_fork_unsafe_threading_layer_warns_once_where_processes_would_fork(monkeypatch):
+    import numba
+
+    from vs_formation_env import _jit
+
+    monkeypatch.setattr(numba.config, "THREADING_LAYER", "omp")
+    assert _jit.fork_unsafe_layer() == "NUMBA_THREADING_LAYER=omp"
+    monkeypatch.setattr(_jit, "_forks", lambda: True)
+    with pytest.warns(_jit.ForkUnsafeWarning, match="is not fork-safe") as seen:
+        assert _jit.warn_if_fork_unsafe()
+    assert len(seen) == 1 and "get_context('spawn')" in str(seen[0].message)
+    monkeypatch.setattr(_jit, "_forks", lambda: False)  # spawn or forkserver: nothing to warn of
+    assert not _jit.warn_if_fork_unsafe()
+    for layer in ("workqueue", "tbb", "forksafe"):
+        monkeypatch.setattr(numba.config, "THREADING_LAYER", layer)
+        assert _jit.fork_unsafe_layer() is None
+
+
+WARNINGS_AT_IMPORT = """
+import sys, warnings
+if sys.argv[1] != "fork":
+    import multiprocessing
+    multiprocessing.set_start_method(sys.argv[1])
+with warnings.catch_warnings(record=True) as seen:
+    warnings.simplefilter("always")
+    import vs_formation_env._jit as jit
+print(sum(issubclass(w.category, jit.ForkUnsafeWarning) for w in seen))
+"""
+
+
+@pytest.mark.parametrize("layer, method, warnings", [("omp", "fork", 1), ("omp", "spawn", 0), (None, "fork", 0)])
+def test_the_package_warns_at_import_of_omp_where_processes_fork(layer, method, warnings):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    if layer is not None:
+        env["NUMBA_THREADING_LAYER"] = layer
+    done = subprocess.run(
+        [sys.executable, "-c", WARNINGS_AT_IMPORT, method], capture_output=True, text=True, env=env, cwd=ROOT
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == [str(warnings)]

@@ -37,7 +37,11 @@ a parallel kernel ran under GNU OpenMP dies in its first parallel kernel
 installed, else the ``workqueue`` layer, which survives fork. The package depends on
 the ``tbb`` wheel where one exists (Linux and Windows on x86-64), whose library sits
 where the loader does not look; :func:`preload_tbb` loads it by its path first, so
-the default is TBB there, and ``workqueue`` elsewhere.
+the default is TBB there, and ``workqueue`` elsewhere. A layer chosen that is not
+fork-safe (``omp``, or ``default`` / ``threadsafe`` where TBB does not load, on GNU
+OpenMP) gives one :class:`ForkUnsafeWarning` at import when ``multiprocessing``
+would fork (its start method, or its default, is ``fork``). The package itself
+never forks (``benchmarks/run.py`` spawns its workers).
 
 Serial or parallel: the ``workqueue`` layer starts its threads at every parallel
 region, which costs more than it saves at small and medium batches. On a 2-core
@@ -57,6 +61,7 @@ import hashlib
 import os
 import sys
 import types
+import warnings
 
 import numba
 
@@ -88,6 +93,55 @@ def preload_tbb(prefixes: tuple[str, ...] | None = None) -> str | None:
 
 
 TBB_LIBRARY = preload_tbb()
+
+
+class ForkUnsafeWarning(RuntimeWarning):
+    """The threading layer in force does not survive ``fork`` (GNU OpenMP), and processes would fork."""
+
+
+def fork_unsafe_layer() -> str | None:
+    """Why numba's threading layer as configured here does not survive ``fork`` after a parallel
+    kernel ran (the child dies in its first parallel kernel: "fork() called from a process already
+    using GNU OpenMP"), or None where it does (TBB, ``workqueue``, an OpenMP that is not GNU's).
+    GNU OpenMP is in force under ``omp``, and under ``default`` or ``threadsafe`` where TBB does
+    not load (numba's ``forksafe``, this package's default, never picks it)."""
+    layer = str(numba.config.THREADING_LAYER).lower()
+    if layer not in ("omp", "default", "threadsafe") or (layer != "omp" and _tbb_loads()):
+        return None
+    try:
+        from numba.np.ufunc import omppool
+    except ImportError:
+        return None
+    if getattr(omppool, "openmp_vendor", None) != "GNU":
+        return None
+    return f"NUMBA_THREADING_LAYER={layer}" + ("" if layer == "omp" else " (GNU OpenMP, as TBB does not load)")
+
+
+def _forks() -> bool:
+    """Whether ``multiprocessing`` starts processes by ``fork``: its start method if one was set,
+    else its default (the first of ``get_all_start_methods``); neither call sets one."""
+    import multiprocessing
+
+    method = multiprocessing.get_start_method(allow_none=True) or multiprocessing.get_all_start_methods()[0]
+    return method == "fork"
+
+
+def warn_if_fork_unsafe() -> bool:
+    """One :class:`ForkUnsafeWarning` if the threading layer is not fork-safe
+    (:func:`fork_unsafe_layer`) and ``multiprocessing`` would fork; returns whether it warned."""
+    unsafe = fork_unsafe_layer()
+    if unsafe is None or not _forks():
+        return False
+    warnings.warn(
+        f"{unsafe} is not fork-safe: a process forked after a parallel kernel ran dies in its first "
+        "parallel kernel, and a multiprocessing.Pool waits on it for ever. Start processes with "
+        "multiprocessing.get_context('spawn') (or 'forkserver'), or leave NUMBA_THREADING_LAYER unset "
+        "(forksafe: TBB, else workqueue)",
+        ForkUnsafeWarning,
+        stacklevel=2,
+    )
+    return True
+
 
 #: The file, in each of the package's kernel caches, that holds the digest of its sources.
 SOURCE_DIGEST_FILE = "kernel_sources.sha256"
@@ -240,10 +294,16 @@ def _parallel_pays() -> bool:
         return True
     if layer == "workqueue":
         return False
-    try:  # forksafe, safe, threadsafe, default: TBB first when it loads
+    if _tbb_loads():  # forksafe, safe, threadsafe, default: TBB first when it loads
+        return True
+    return layer in ("default", "threadsafe") and _omp_loads()
+
+
+def _tbb_loads() -> bool:
+    try:
         from numba.np.ufunc import tbbpool  # noqa: F401
     except ImportError:
-        return layer in ("default", "threadsafe") and _omp_loads()
+        return False
     return True
 
 
@@ -277,3 +337,6 @@ PARALLEL_MIN_BATCH = _min_batch()
 def pick(kernel, batch: int):
     """The serial or parallel variant of a :func:`jit_parallel` kernel."""
     return kernel.parallel if batch >= PARALLEL_MIN_BATCH else kernel
+
+
+warn_if_fork_unsafe()  # once, at import
