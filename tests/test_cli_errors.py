@@ -43,6 +43,22 @@ def test_curve_cli_mistakes(tmp_path, capsys):
     assert "--eval-freq" in capsys.readouterr().err
 
 
+def test_a_named_law_of_set_2_with_another_law_is_one_line(tmp_path, capsys):
+    from baselines import evaluate
+    from vs_formation_env import get_scenario
+
+    out = tmp_path / "out"
+    assert evaluate.main(["--scenario", "paper_set2_p1", "--law", "P2", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "error: scenario 'paper_set2_p1' fixes path_law 'P1' (its name says so), got path_law 'P2'; "
+        "for another law name paper_set2 (--scenario paper_set2 --law P2)"
+    )
+    assert not out.exists()
+    assert get_scenario("paper_set2_p1", path_law="P1").path_law == "P1"  # the same law: as named
+    assert get_scenario("paper_set2", path_law="P1").path_law == "P1"
+
+
 # ---- train.rllib_ppo --address: every wait on a cluster bounded, checked without Ray -----------
 @pytest.fixture
 def listening():

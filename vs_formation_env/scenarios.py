@@ -342,12 +342,29 @@ def random_field_sampler(level: str = "medium", split: str = "train", **override
 
 
 # ---- lookup -------------------------------------------------------------------------------
+def _paper_set2_under(law: str) -> Callable[..., Scenario]:
+    """``paper_set2_p1`` or ``_p2``: set 2 under ``law`` by name, so a ``path_law`` given must be
+    that law (a ValueError otherwise: a run labelled P1 never runs P2; name ``paper_set2`` for it)."""
+    name = f"paper_set2_{law.lower()}"
+
+    def build(**kw) -> Scenario:
+        given = kw.pop("path_law", law)
+        if given != law:
+            raise ValueError(
+                f"scenario {name!r} fixes path_law {law!r} (its name says so), got path_law {given!r}; "
+                f"for another law name paper_set2 (--scenario paper_set2 --law {given})"
+            )
+        return paper_set2(law, **{"name": name, **kw})
+
+    return build
+
+
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "paper_set1": paper_set1,
     "paper_set2": paper_set2,
     # the two laws of set 2 under names of their own, so that they can be compared in one run
-    "paper_set2_p1": lambda **kw: paper_set2("P1", **{"name": "paper_set2_p1", **kw}),
-    "paper_set2_p2": lambda **kw: paper_set2("P2", **{"name": "paper_set2_p2", **kw}),
+    "paper_set2_p1": _paper_set2_under("P1"),
+    "paper_set2_p2": _paper_set2_under("P2"),
     # set 2 under P2 with the path-law gain k = 10 (default 1): the row of the paper-claims report
     "paper_set2_k10": lambda **kw: paper_set2(**{"name": "paper_set2_k10", "k": 10.0, **kw}),
     "paper_set3": paper_set3,
