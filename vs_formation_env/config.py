@@ -253,9 +253,9 @@ class Scenario:
     k: float = 1.0
     #: ``"normalised"``: s' = 1 - (.)(2/pi) atan(V), in (0, 1] [choice]; ``"literal"``: the printed 1 - (.) atan(V).
     law_form: str = "normalised"
-    #: Largest linear speed |v|, m/s (a small differential-drive robot).
+    #: Largest linear speed ``|v|``, m/s (a small differential-drive robot).
     v_max: float = 0.7
-    #: Largest angular speed |w|, rad/s.
+    #: Largest angular speed ``|w|``, rad/s.
     w_max: float = 3.0
     #: Robot body radius, m (the paper's robot radius).
     body_radius: float = 0.175
