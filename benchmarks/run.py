@@ -1,10 +1,10 @@
-"""Every speed figure of the README, each against its peer in the same run, in paired blocks.
+"""Every speed figure of docs/speed.md, each against its peer in the same run, in paired blocks.
 
     python benchmarks/run.py                # every figure (about 2 min); writes benchmarks/results.json
     python benchmarks/run.py --quick        # the same figures from shorter blocks, under 2 minutes
     python benchmarks/run.py --contended    # adds B = 1024 and training speed beside two busy processes
     python benchmarks/run.py --scaling      # adds cost per env-step over N robots x M obstacles
-    python benchmarks/run.py --readme       # rewrites the README's speed table from results.json
+    python benchmarks/run.py --readme       # rewrites the speed table of docs/speed.md from results.json
 
 Each figure alternates short blocks of ours and of the peer (this machine's speed drifts within
 seconds, and both sides should see the same drift): every pair of blocks gives a ratio, and the
@@ -44,7 +44,7 @@ import vs_formation_env as vfe  # noqa: E402
 from vs_formation_env.io import write_json  # noqa: E402
 
 RESULTS = HERE / "results.json"
-README = HERE.parent / "README.md"
+SPEED_PAGE = HERE.parent / "docs" / "speed.md"  # the page whose table --readme rewrites
 START, END = "<!-- speed table: benchmarks/run.py --readme -->", "<!-- end of speed table -->"
 
 
@@ -311,7 +311,7 @@ def _flags(results: dict) -> str:
 
 
 def render(results: dict) -> str:
-    """The README's speed table (markdown) from a results dict."""
+    """The speed table of docs/speed.md (markdown) from a results dict."""
     m = results["machine"]
     lines = [
         f"Measured by `python benchmarks/run.py{_flags(results)}` on "
@@ -351,7 +351,7 @@ def render(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_readme(results: dict, readme: pathlib.Path = README) -> None:
+def write_readme(results: dict, readme: pathlib.Path = SPEED_PAGE) -> None:
     text = readme.read_text()
     if START not in text or END not in text:
         raise SystemExit(f"{readme} has no speed table markers ({START} ... {END})")
@@ -380,12 +380,12 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter blocks: every figure in under 2 minutes")
     ap.add_argument("--contended", action="store_true", help="also measure beside two busy processes")
     ap.add_argument("--scaling", action="store_true", help="also measure cost over N robots x M obstacles")
-    ap.add_argument("--readme", action="store_true", help="only rewrite README's table from results.json")
+    ap.add_argument("--readme", action="store_true", help="only rewrite the table of docs/speed.md from results.json")
     ap.add_argument("--out", default=str(RESULTS), help="where to write the results (default: %(default)s)")
     args = ap.parse_args(argv)
     if args.readme:
         write_readme(json.loads(pathlib.Path(args.out).read_text()))
-        print(f"README speed table rewritten from {args.out}")
+        print(f"{SPEED_PAGE.relative_to(HERE.parent)}: speed table rewritten from {args.out}")
         return 0
     import torch
 
@@ -450,7 +450,7 @@ def main(argv=None) -> int:
     write_json(args.out, results)
     print()
     print(render(results), end="")
-    print(f"\n{results['seconds']:.0f} s; wrote {args.out} (README: python benchmarks/run.py --readme)")
+    print(f"\n{results['seconds']:.0f} s; wrote {args.out} (docs/speed.md: python benchmarks/run.py --readme)")
     return 0
 
 

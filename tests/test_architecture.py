@@ -1,4 +1,4 @@
-"""The import rules of docs/architecture.md, and the observation table of the README, kept true."""
+"""The import rules of docs/architecture.md, and the observation table of docs/env.md, kept true."""
 
 import ast
 import pathlib
@@ -102,14 +102,14 @@ def test_the_rule_catches_an_upward_import(tmp_path):
     assert layers_from_doc()["env"] > layers_from_doc()["sim"]
 
 
-def test_readme_observation_table_is_the_layout():
-    """Every row of the README's observation table is a row of ``ObsLayout.table()`` (defaults plus the options)."""
-    text = (ROOT / "README.md").read_text()
+def test_docs_observation_table_is_the_layout():
+    """Every row of docs/env.md's observation table is a row of ``ObsLayout.table()`` (defaults plus the options)."""
+    text = (ROOT / "docs" / "env.md").read_text()
     section = text.split("## Observation", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"^\| ([\d-]+) \| (\w+) \| (.+?) \| (.+?) \|$", section, re.M)
     readme = {(idx, name) for idx, name, _, _ in rows}
     layout = {(idx, name) for idx, name, _, _ in ObsLayout(include_c1_action=True, dynamics=True).table()}
-    assert readme == layout, f"README only: {readme - layout}; layout only: {layout - readme}"
+    assert readme == layout, f"docs/env.md only: {readme - layout}; layout only: {layout - readme}"
 
 
 def kernels_of(path: pathlib.Path) -> list[ast.FunctionDef]:

@@ -1,4 +1,4 @@
-"""``benchmarks/run.py``: the pairing arithmetic, and the README's speed table is its output."""
+"""``benchmarks/run.py``: the pairing arithmetic, and the speed table of docs/speed.md is its output."""
 
 from __future__ import annotations
 
@@ -26,10 +26,10 @@ def test_paired_blocks_give_medians_and_the_ratio_range(run):
     assert row["ratio"] == 2.0 and row["ratio_range"] == [1.0, 3.0] and row["blocks"] == 3
 
 
-def test_the_readme_speed_table_is_the_rendering_of_results_json(run):
+def test_the_speed_page_s_table_is_the_rendering_of_results_json(run):
     results = json.loads((ROOT / "benchmarks" / "results.json").read_text())
-    readme = (ROOT / "README.md").read_text()
-    block = readme.split(run.START, 1)[1].split(run.END, 1)[0]
+    page = (ROOT / "docs" / "speed.md").read_text()
+    block = page.split(run.START, 1)[1].split(run.END, 1)[0]
     assert block == "\n" + run.render(results)
     assert {row["what"] for row in results["figures"]} >= {"one ParallelEnv (N = 3, 3 obstacles)"}
 

@@ -1,5 +1,5 @@
-"""The env from the RL stacks its users already use, unmodified: every README snippet of the
-section "From your RL stack" runs here (the ones whose stack the dev extra installs), and
+"""The env from the RL stacks its users already use, unmodified: every snippet of
+docs/stacks.md ("From your RL stack") runs here (the ones whose stack the dev extra installs), and
 TorchRL's PettingZoo wrapper passes its own spec check on both PettingZoo forms."""
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def readme_snippets() -> dict[str, str]:
-    """``stack -> code`` of the README's ``<!-- stack: NAME -->`` python blocks."""
-    text = (ROOT / "README.md").read_text()
+    """``stack -> code`` of docs/stacks.md's ``<!-- stack: NAME -->`` python blocks."""
+    text = (ROOT / "docs" / "stacks.md").read_text()
     return dict(re.findall(r"<!-- stack: (\w+) -->\n```python\n(.*?)```", text, re.S))
 
 
@@ -25,7 +25,7 @@ def readme_snippets() -> dict[str, str]:
 IN_DEV = ("sb3", "gymnasium_vector", "torchrl")
 
 
-def test_the_readme_has_a_snippet_per_stack():
+def test_the_stacks_page_has_a_snippet_per_stack():
     assert set(readme_snippets()) >= set(IN_DEV) | {"rllib"}
 
 
@@ -34,7 +34,7 @@ def test_readme_stack_snippet_runs(stack):
     code = readme_snippets()[stack]
     code = code.replace("num_envs=1024", "num_envs=8").replace("total_timesteps=20_000", "total_timesteps=256")
     namespace: dict = {}
-    exec(compile(code, f"README.md[{stack}]", "exec"), namespace)  # noqa: S102 - our own README
+    exec(compile(code, f"docs/stacks.md[{stack}]", "exec"), namespace)  # noqa: S102 - our own docs
 
 
 @pytest.mark.parametrize("form", ["parallel", "aec"])

@@ -275,11 +275,11 @@ def test_every_env_of_every_runner_gets_its_own_first_field():
     assert infos == {} and set(rewards) == set(a.possible_agents) and term["__all__"] is False
 
 
-def test_the_readme_rllib_snippet_runs():
-    """The README's "From your RL stack" RLlib snippet (tests/test_stacks.py runs the others)."""
-    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as fh:
+def test_the_stacks_page_rllib_snippet_runs():
+    """docs/stacks.md's RLlib snippet ("From your RL stack"; tests/test_stacks.py runs the others)."""
+    with open(os.path.join(ROOT, "docs", "stacks.md"), encoding="utf-8") as fh:
         text = fh.read()
     code = dict(re.findall(r"<!-- stack: (\w+) -->\n```python\n(.*?)```", text, re.S))["rllib"]
     namespace: dict = {}
-    exec(compile(code, "README.md[rllib]", "exec"), namespace)  # noqa: S102 - our own README
+    exec(compile(code, "docs/stacks.md[rllib]", "exec"), namespace)  # noqa: S102 - our own docs
     assert set(namespace["rewards"]) == set(namespace["env"].possible_agents)
