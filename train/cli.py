@@ -89,8 +89,8 @@ class Recipe:
         return {name: value for name, (value, _) in self.settings.items()}
 
 
-#: The documented training recipe (README, "The documented result"): what ``python -m train.residual_ppo``
-#: and ``python -m train.rllib_ppo`` train on without task flags.
+#: The documented training recipe (docs/training_results.md, "The documented result"): what
+#: ``python -m train.residual_ppo`` and ``python -m train.rllib_ppo`` train on without task flags.
 RECIPE = Recipe(
     "documented",
     {

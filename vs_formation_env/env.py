@@ -42,7 +42,7 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
 
     ## Observation space
     A float32 Box of ``ObsLayout.size`` entries per robot (58 by default), the
-    same for any N; see ``ObsLayout.table()`` and the README for the table.
+    same for any N; see ``ObsLayout.table()`` and docs/env.md for the table.
 
     ## Rewards
     Per robot, per step: ``-(e_i + min(Gamma_i, gamma_cap)) dt + s' dt / N``, minus
