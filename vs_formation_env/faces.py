@@ -156,7 +156,7 @@ class SingleEnvFace(DrawsFrames):
                     f"reset option 'snapshot' must be a snapshot() of an env, got {type(snapshot).__name__}"
                 )
             try:
-                check_snapshot(snapshot, self.core.sim.n_robots, self._fit)
+                check_snapshot(snapshot, self.core.sim.n_robots, self._fit, clock=self.core.clock)
             except ValueError as exc:
                 raise ValueError(f"reset option 'snapshot': {exc}") from None
             self.core.reset(seed=seed)  # the seed seeds the resets after this one

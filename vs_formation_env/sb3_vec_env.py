@@ -83,7 +83,7 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         if fraction > 0.0 and not snapshots:
             raise ValueError("snapshots must not be empty when fraction > 0")
         for x in snapshots:  # every one is checked before anything changes
-            check_snapshot(x, self.n_robots, self._fit)
+            check_snapshot(x, self.n_robots, self._fit, clock=self.core.clock)
         self._starts, self._start_fraction = list(snapshots), fraction
         self._start_rng = np.random.default_rng(seed)
 

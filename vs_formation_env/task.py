@@ -121,7 +121,7 @@ class FormationCore:
                 f"snapshots must be a list of Snapshot (FormationCore.snapshot), got {type(snapshots).__name__}"
             )
         for x in snapshots:
-            check_snapshot(x, self.sim.n_robots)
+            check_snapshot(x, self.sim.n_robots, clock=self.clock)
         ids = self.sim._check_ids(env_ids)
         rec = self.sim.restore([x.sim for x in snapshots], ids)
         self.c1.restore(self.sim, ids, [x.c1 for x in snapshots])
