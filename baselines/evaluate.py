@@ -54,12 +54,12 @@ import numpy as np
 import vs_formation_env as vfe
 from vs_formation_env.config import FIELD_NAMES, NONE_DEFAULT, PATH_LAWS, law_choice
 from vs_formation_env.io import FolderError, folder_lock, replaced_folder, write_json, write_text
-from vs_formation_env.metrics import METRIC_NAMES
+from vs_formation_env.metrics import METRIC_NAMES, TRAJECTORY_HASH
 from vs_formation_env.policies import POLICIES, build_policy, policy_factory
 
 from .jobs import Job, UsageError, compare, resolve_scenarios, setting_overrides
 
-SCHEMA_VERSION = 3  # 3: the reward metrics (return, return_<term>, episode_cost) in every run
+SCHEMA_VERSION = 4  # 3: the reward metrics (return, return_<term>, episode_cost); 4: each run's trajectory_hash
 
 _NUMBER = {"type": ["number", "null"]}
 _INTERVAL = {"type": ["array", "null"], "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
@@ -86,8 +86,11 @@ RESULTS_SCHEMA = {
                     "n_robots": {"type": "integer", "minimum": 1},
                     "metrics": {
                         "type": "object",
-                        "required": list(METRIC_NAMES),
-                        "properties": {k: {"type": ["number", "boolean", "null", "integer"]} for k in METRIC_NAMES},
+                        "required": [*METRIC_NAMES, TRAJECTORY_HASH],
+                        "properties": {
+                            **{k: {"type": ["number", "boolean", "null", "integer"]} for k in METRIC_NAMES},
+                            TRAJECTORY_HASH: {"type": "string", "pattern": "^[0-9a-f]{32}$"},
+                        },
                     },
                 },
             },
@@ -403,7 +406,7 @@ def comparison_markdown(comps: list[dict]) -> str:
 def results_csv(runs: list[dict]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["scenario", "policy", "law", "dt", "perturb", "seed", "n_robots", *METRIC_NAMES])
+    w.writerow(["scenario", "policy", "law", "dt", "perturb", "seed", "n_robots", *METRIC_NAMES, TRAJECTORY_HASH])
     for r in runs:
         w.writerow(
             [
@@ -415,6 +418,7 @@ def results_csv(runs: list[dict]) -> str:
                 r["seed"],
                 r["n_robots"],
                 *("" if r["metrics"][k] is None else r["metrics"][k] for k in METRIC_NAMES),
+                r["metrics"][TRAJECTORY_HASH],
             ]
         )
     return buf.getvalue()

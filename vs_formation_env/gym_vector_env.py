@@ -20,7 +20,9 @@ env per slot. Autoreset follows Gymnasium's conventions (``metadata["autoreset_m
 :data:`~vs_formation_env.task.TEAM_INFO_KEYS`), each with its ``_key`` mask; and, for the sub-envs
 whose episode ended, ``info["formation"]``: the episode's metrics (:mod:`vs_formation_env.metrics`)
 as float arrays ``(B,)``, NaN where a metric is undefined (e.g. ``completion_time`` of a run that did
-not reach the end) or the sub-env did not end, with the mask ``info["_formation"]``.
+not reach the end) or the sub-env did not end, and its ``trajectory_hash`` as an object array of
+strings, None where the sub-env did not end (:data:`~vs_formation_env.info.EPISODE_INFO_KEYS`),
+with the mask ``info["_formation"]``.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from gymnasium.vector.utils import batch_space
 
 from .config import check_choice, check_int
 from .faces import build_face, check_render_envs
-from .metrics import METRIC_NAMES, EpisodeMetrics
+from .metrics import METRIC_NAMES, TRAJECTORY_HASH, EpisodeMetrics
 from .render import DrawsFrames
 
 _MODES = {m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}
@@ -105,10 +107,11 @@ class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
 
     def _formation(self, ended: np.ndarray) -> dict[str, np.ndarray]:
         out = {k: np.full(self.num_envs, np.nan) for k in METRIC_NAMES}
+        out[TRAJECTORY_HASH] = np.full(self.num_envs, None, dtype=object)  # a string, as Gymnasium batches one
         for b in np.flatnonzero(ended).tolist():
             for k, v in self.metrics.summary(b).items():
                 if v is not None:
-                    out[k][b] = float(v)
+                    out[k][b] = v if k == TRAJECTORY_HASH else float(v)
         return out
 
     # -- VectorEnv API ----------------------------------------------------------------------

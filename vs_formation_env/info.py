@@ -1,6 +1,6 @@
 """The info entries every face reports: their names (:data:`ROBOT_INFO_KEYS`,
-:data:`TEAM_INFO_KEYS`) and how they are read from a :class:`~vs_formation_env.record.StepRecord`
-and C1's reference."""
+:data:`TEAM_INFO_KEYS`, and at an episode's end :data:`EPISODE_INFO_KEYS`) and how they are read
+from a :class:`~vs_formation_env.record.StepRecord` and C1's reference."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import operator
 import numpy as np
 
 from ._jit import Bound, jit
+from .metrics import METRIC_NAMES, TRAJECTORY_HASH
 from .record import (
     R_CLEAR_OBS,
     R_CLEAR_ROB,
@@ -64,6 +65,15 @@ TEAM_INFO_KEYS = ("team_f_obj", "team_V", "team_F", "team_s", "team_sdot", "team
 _TEAM_COLUMNS = (T_FOBJ, T_V, T_F, T_S, T_SDOT)
 _team_columns = operator.itemgetter(*_TEAM_COLUMNS)  # a record row's values of those columns, in order
 _TEAM_COLUMN_INDEX = np.array(_TEAM_COLUMNS, dtype=np.int64)  # the same, for a kernel
+#: The entries of ``info["formation"]``, the record of an episode that the batched faces (the SB3
+#: VecEnv, the Gymnasium VectorEnv) add at the step that ends it (``EpisodeMetrics.summary``): the
+#: run's metrics (:data:`~vs_formation_env.metrics.METRIC_NAMES`, numbers) and ``trajectory_hash``,
+#: 32 hex digits (``metrics.TrajectoryHash``: two episodes with the same hash went the same way bit
+#: for bit). It is a string, so it is there and not among the per-step entries above, which are
+#: numbers for every stack to stack. The SB3 VecEnv gives the entries of the env that ended as a
+#: dict; the VectorEnv gives each as an array over its sub-envs, the hashes as an object array (as
+#: Gymnasium batches a string) with None where the sub-env did not end.
+EPISODE_INFO_KEYS = (*METRIC_NAMES, TRAJECTORY_HASH)
 
 
 def info_call() -> Bound:

@@ -32,6 +32,8 @@ from the obstacles is positive; other robots do not hold).
 ``return_<term>``          its terms by name (``tracking``, ``gamma``, ``progress``, ``collision``)
 ``episode_cost``           the safety cost summed over steps and robots (robot-steps in collision or
                            within the shield clearance)
+``trajectory_hash``        a hash of the run's trajectory (:class:`TrajectoryHash`), 32 hex digits:
+                           two runs with the same hash went the same way bit for bit
 ========================== =================================================================
 
 The reward metrics are those of the reward the run was scored with: the env options of a face or a
@@ -48,6 +50,9 @@ stopped place-holder outside every detection region is not trapped; when it is
 still far at the end it is *unconverged* (for example a pure sideways offset,
 which a unicycle cannot close at zero reference speed).
 
+The metrics are numbers (:data:`METRIC_NAMES`); ``trajectory_hash`` (:data:`TRAJECTORY_HASH`) is a
+string beside them.
+
 Clearances are ``None`` when there is nothing to be clear of, and any value that is
 not finite (an overflow) is ``None`` too, so results files never hold NaN or inf. With the paper's
 point-robot model, ``min_clearance`` > 0 can still mean that a 0.175 m body
@@ -56,11 +61,13 @@ overlaps an obstacle: ``min_body_clearance`` says so.
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
 
-from .record import REWARD_TERMS, StepRecord
+from ._jit import Bound, jit
+from .record import REWARD_TERMS, T_S, StepRecord
 
 METRIC_NAMES = (
     "f_obj_integral",
@@ -87,6 +94,74 @@ METRIC_NAMES = (
     *(f"return_{name}" for name in REWARD_TERMS),
     "episode_cost",
 )
+#: The key of a run's trajectory hash (:class:`TrajectoryHash`) in :meth:`EpisodeMetrics.summary`.
+TRAJECTORY_HASH = "trajectory_hash"
+
+# The fold of TrajectoryHash: two 64-bit lanes, each with its own odd multiplier and rotation, from
+# their own starts (the fractional digits of pi).
+_LANE_START = (np.uint64(0x243F6A8885A308D3), np.uint64(0x13198A2E03707344))
+_MUL_1, _MUL_2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xC2B2AE3D27D4EB4F)
+_ROT_1, _ROT_2 = np.uint64(31), np.uint64(27)
+_BITS = np.uint64(64)
+
+
+@jit
+def _fold(h, word, mul, rot):
+    """One word into one lane: ``rotl((h ^ word) * mul, rot)`` (mod 2^64), a bijection of ``h``."""
+    x = (h ^ word) * mul
+    return (x << rot) | (x >> (_BITS - rot))
+
+
+@jit
+def _hash_kernel(ids, pose, action, team, lanes, counts):
+    """Fold the states of the envs ``ids`` into their ``lanes`` (``(B, 2)`` uint64): ``pose``,
+    ``action``, ``team`` are a record's arrays viewed as uint64 (the bits of their float64s)."""
+    for q in range(ids.shape[0]):
+        b = ids[q]
+        h1, h2 = lanes[b, 0], lanes[b, 1]
+        for i in range(pose.shape[1]):
+            for c in range(5):
+                word = pose[b, i, c] if c < 3 else action[b, i, c - 3]
+                h1, h2 = _fold(h1, word, _MUL_1, _ROT_1), _fold(h2, word, _MUL_2, _ROT_2)
+        word = team[b, T_S]
+        lanes[b, 0], lanes[b, 1] = _fold(h1, word, _MUL_1, _ROT_1), _fold(h2, word, _MUL_2, _ROT_2)
+        counts[b] += 1
+
+
+class TrajectoryHash:
+    """A hash of each env's trajectory since its reset, to compare two runs without their files.
+
+    The trajectory is the sequence of states (the reset state, then the state after each step),
+    each as the bits of its float64 numbers in this order: for each robot ``x, y, theta`` of its pose
+    and ``v, w`` of the applied action, then the path parameter ``s``. Each number is folded into
+    two 64-bit lanes in compiled code at every step (one call for the batch); each fold is a
+    bijection of the lane, so a trajectory that differs from another in one bit of one number
+    hashes differently. :meth:`hexdigest` is BLAKE2b (16 bytes) of the two lanes and the number of
+    states, as 32 hex digits. The same on every machine where the trajectory is.
+    """
+
+    def __init__(self, n_envs: int):
+        self.lanes = np.empty((n_envs, 2), dtype=np.uint64)
+        self.counts = np.zeros(n_envs, dtype=np.int64)
+        self._call = Bound(_hash_kernel)
+        self.reset()
+
+    def reset(self, env_ids=None) -> None:
+        """Start the given envs (default: all) afresh, with nothing folded in."""
+        ids = slice(None) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        self.lanes[ids] = _LANE_START
+        self.counts[ids] = 0
+
+    def update(self, record: StepRecord, env_ids=None) -> None:
+        """Fold in the state of ``record`` for the given envs (default: all)."""
+        ids = np.arange(self.counts.size) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        u64 = np.uint64
+        self._call(ids, record.pose.view(u64), record.action.view(u64), record.team.view(u64), self.lanes, self.counts)
+
+    def hexdigest(self, b: int) -> str:
+        """Env ``b``'s hash: 32 hex digits."""
+        data = self.lanes[b].astype("<u8").tobytes() + self.counts[b : b + 1].astype("<i8").tobytes()
+        return hashlib.blake2b(data, digest_size=16).hexdigest()
 
 
 class EpisodeMetrics:
@@ -133,6 +208,7 @@ class EpisodeMetrics:
         self._window_steps = np.zeros(B, dtype=np.int64)
         self._trapped = np.zeros((B, N), dtype=bool)
         self._trapped_time = np.zeros(B)
+        self.hashes = TrajectoryHash(B)
         self.reset()
 
     def reset(self, env_ids=None, record: StepRecord | None = None) -> None:
@@ -157,9 +233,11 @@ class EpisodeMetrics:
         self._held_cum[ids] = 0
         self._trapped[ids] = False
         self._trapped_time[ids] = 0.0
+        self.hashes.reset(env_ids)
         if record is not None:
             self._in_collision[ids] = record.in_collision[ids]
             self._collisions[ids] = self._in_collision[ids].sum(axis=-1)
+            self.hashes.update(record, env_ids)
 
     def _window(self, dt: np.ndarray, ids) -> np.ndarray:
         """Steps in the trap window for the envs ``ids`` (the ring grows if a smaller dt needs more)."""
@@ -182,6 +260,7 @@ class EpisodeMetrics:
         """Fold in the record after a step of ``dt`` seconds (scalar or ``(B,)``), and with ``terms``
         ``(B, N, len(REWARD_TERMS))`` and ``cost`` ``(B, N)`` the step's reward terms and safety cost."""
         ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        self.hashes.update(record, ids)
         if terms is not None:
             self._return[ids] += terms[ids].sum(axis=1)
             self._cost[ids] += cost[ids].sum(axis=1)
@@ -283,4 +362,6 @@ class EpisodeMetrics:
             out[f"return_{name}"] = float(self._return[b, k]) if scored else None
         out["episode_cost"] = float(self._cost[b]) if scored else None
         # a value that overflowed is reported as None (null in JSON), like an undefined one
-        return {k: finite(v) if isinstance(v, float) else v for k, v in out.items()}
+        out = {k: finite(v) if isinstance(v, float) else v for k, v in out.items()}
+        out[TRAJECTORY_HASH] = self.hashes.hexdigest(b)
+        return out
