@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 
 from vs_formation_env import Obstacle, Scenario, get_scenario, paths
@@ -94,3 +95,77 @@ def test_the_paper_report_rows_are_scenario_names():
     assert sc.name == "paper_set2_k10" and sc.k == 10.0 and sc.path_law == "P2"
     base = get_scenario("paper_set2")
     assert base.k == 1.0 and (sc.obstacles, sc.offsets) == (base.obstacles, base.offsets)
+
+
+def test_no_bool_string_or_oversized_int_is_read_as_a_number():
+    """One check of every number (vs_formation_env.checks): True is not 1, '1' is not 1.0, and an
+    integer beyond the float range is out of range, not an OverflowError."""
+    from vs_formation_env.checks import check_choice, check_number, real, real_array, reals_only
+
+    huge = 10**400
+    for name in ("dt", "v_max", "alpha", "time_limit", "settle_time"):
+        with pytest.raises(ValueError, match=f"^{name} must be a finite number in .*got 1000"):
+            Scenario(**BASE).replace(**{name: huge})
+        with pytest.raises(ValueError, match=f"^{name} must be a number in .*got True$"):
+            Scenario(**BASE).replace(**{name: True})
+    with pytest.raises(ValueError, match="offsets must hold finite numbers, got an integer too large"):
+        Scenario(**BASE).replace(offsets=[[huge, 0]])
+    assert real(huge) == math.inf and real(-huge) == -math.inf and real(True) is None and real("1") is None
+    assert check_number("x", 3) == 3.0 and isinstance(check_number("x", 3), float)
+    assert reals_only([[1, 2.5], (3, 4)]) and not reals_only([[1, True]]) and not reals_only([1, "2"])
+    assert not reals_only([None, 1]) and not reals_only([1j]) and not reals_only({"a": 1})
+    np_bool = np.array([True, False])
+    assert not reals_only(np_bool) and not reals_only([np_bool]) and reals_only(np_bool.astype(float))
+    deep = [[0.5]]
+    for _ in range(5000):  # deeper than Python's recursion limit: walked with a stack
+        deep = [deep]
+    assert reals_only(deep)
+    with pytest.raises(ValueError, match="must be an array of numbers with rows of equal length"):
+        real_array("waypoints", [[0, 0], [1]])
+    with pytest.raises(ValueError, match="n_robots must be one of 1, 2; got True"):
+        check_choice("n_robots", True, (1, 2))
+    assert check_choice("law", "P1", ("time", "P1")) == "P1"
+
+
+def test_scenario_names_are_printable_text():
+    for bad in ("a\x00b", "two\nlines", "tab\there", "\x1b[31mred"):
+        with pytest.raises(ValueError, match="name must be a non-empty string of printable characters"):
+            Scenario(**{**BASE, "name": bad})
+    assert Scenario(**{**BASE, "name": "set 1 (ünïcode)"}).name == "set 1 (ünïcode)"
+
+
+def test_the_start_positions_are_the_place_holders_at_s_zero():
+    # set 1 starts at (-2, 1) heading along +x: the place-holder of offset (lx, ly) is (-2 + lx, 1 + ly)
+    sc = get_scenario("paper_set1")
+    expected = [(-2 + lx, 1 + ly) for lx, ly in sc.offsets]
+    np.testing.assert_allclose(sc.start_positions(), expected, atol=1e-12)
+    # a path heading along +y turns the offsets by 90 degrees: (lx, ly) -> (-ly, lx)
+    up = Scenario(name="up", path=paths.line((0, 0), (0, 2)), offsets=((0.6, 0.0), (0.0, 0.6)))
+    np.testing.assert_allclose(up.start_positions(), [(0.0, 0.6), (-0.6, 0.0)], atol=1e-12)
+
+
+@pytest.mark.parametrize("model, inflate", [("paper", 0.0), ("body", 0.175)])
+def test_a_scenario_that_would_start_in_collision_is_refused_at_the_simulators_own_distance(model, inflate):
+    """The simulator's collision test (in_singular_region): a robot on a singular radius, or two
+    robots robot_r apart, collide; a hair farther out they do not. Under "body" every radius grows
+    by body_radius."""
+    from vs_formation_env import FormationSim
+
+    base = dict(BASE, collision_model=model)
+    rr, r = 0.175 + inflate, 0.2 + inflate
+    with pytest.raises(ValueError, match="robots 0 and 1 are 0 m apart"):
+        Scenario(**{**base, "offsets": ((0, 0), (0, 0))})
+    with pytest.raises(ValueError, match=f"robots 0 and 1 are {rr:.4g} m apart"):
+        Scenario(**{**base, "offsets": ((0, 0), (0, rr))})
+    with pytest.raises(ValueError, match=f"robot 0 is {r:.4g} m from the centre of obstacles\\[0\\]"):
+        Scenario(**{**base, "obstacles": ((0.0, r, 0.2, 0.3 + inflate),)})
+    with pytest.raises(ValueError, match="robot 1 is 0 m from the centre of obstacles\\[1\\]"):
+        Scenario(**{**base, "offsets": ((0, 0), (0, 5)), "obstacles": ((3, 3, 0.2, 0.3), (0, 5, 0.2, 0.3))})
+    # just outside: accepted, and the simulator agrees that nothing is in collision at the reset
+    ok = Scenario(**{**base, "offsets": ((0, 0), (0, rr * 1.0001)), "obstacles": ((3.0, r * 1.0001, 0.2, 0.3),)})
+    ok = ok.replace(offsets=((3.0, 0.0), (3.0, -rr * 1.0001)))
+    rec = FormationSim(ok).reset()
+    assert not rec.in_collision.any() and not rec.collided.any()
+    # a moving obstacle is where it stands at t = 0
+    with pytest.raises(ValueError, match="obstacles\\[0\\]"):
+        Scenario(**{**base, "obstacles": ({"x": 0, "y": 0, "r": 0.2, "R": 0.3, "ax": 0.5, "period": 10},)})

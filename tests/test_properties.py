@@ -40,17 +40,18 @@ def path_specs(draw):
 
 @st.composite
 def scenarios(draw):
-    n = draw(st.integers(1, 8))
-    offsets = [(draw(st.floats(-1.5, 1.5)), draw(st.floats(-1.5, 1.5))) for _ in range(n)]
+    # distinct cells 0.5 m apart: place-holders beyond two robots' collision distance (a scenario
+    # that starts in collision is refused), and the obstacles that would cover a start left out
+    cells = draw(st.lists(st.tuples(st.integers(-3, 3), st.integers(-3, 3)), min_size=1, max_size=8, unique=True))
+    offsets = [(0.5 * a, 0.5 * b) for a, b in cells]
     obstacles = []
     for _ in range(draw(st.integers(0, 20))):
         r = draw(st.floats(0.05, 0.6))
         obstacles.append((draw(st.floats(-4, 4)), draw(st.floats(-4, 4)), r, r + draw(st.floats(0.02, 0.5))))
-    return vfe.Scenario(
+    base = vfe.Scenario(
         name="prop",
         path=draw(path_specs()),
         offsets=offsets,
-        obstacles=obstacles,
         path_law=draw(st.sampled_from(["time", "P1", "P2"])),
         alpha=draw(st.floats(0.0, 1.0)),
         k=draw(st.floats(0.1, 20.0)),
@@ -59,6 +60,13 @@ def scenarios(draw):
         dt=draw(st.sampled_from([0.01, 0.05, 0.1])),
         substeps=draw(st.integers(1, 3)),
     )
+    return base.replace(obstacles=clear_of_the_start(base, obstacles))
+
+
+def clear_of_the_start(sc, obstacles):
+    """The obstacles ``(x, y, r, R)`` that leave every start place-holder of ``sc`` out of collision."""
+    starts, infl = sc.start_positions(), sc.body_radius if sc.collision_model == "body" else 0.0
+    return [o for o in obstacles if np.hypot(*(starts - o[:2]).T).min() > (o[2] + infl) * (1 + 1e-6)]
 
 
 def all_finite(x) -> bool:
@@ -196,15 +204,18 @@ def extreme_scenarios(draw):
     obstacles = [
         (draw(st.floats(-5, 5)), draw(st.floats(-5, 5)), r, r * draw(st.sampled_from([1.0 + 1e-9, 2.0, 50.0])))
     ]
-    return vfe.Scenario(
+    model = draw(st.sampled_from(["paper", "body"]))
+    reach = kw["robot_r"] + (kw["body_radius"] if model == "body" else 0.0)  # two robots' collision distance
+    spread = max(1.0, 1.01 * reach / math.hypot(0.5, 0.4))  # the formation spread beyond it
+    base = vfe.Scenario(
         name="edges",
         path={"kind": "line", "start": [0, 0], "end": [3, 0]},
-        offsets=[(0.0, 0.0), (-0.5, 0.4)],
-        obstacles=obstacles,
+        offsets=[(0.0, 0.0), (-0.5 * spread, 0.4 * spread)],
         path_law=draw(st.sampled_from(["time", "P1", "P2"])),
-        collision_model=draw(st.sampled_from(["paper", "body"])),
+        collision_model=model,
         **kw,
     )
+    return base.replace(obstacles=clear_of_the_start(base, obstacles))
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

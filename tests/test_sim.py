@@ -117,8 +117,10 @@ def test_bad_actions_raise_and_change_nothing(bad, match):
 
 
 def test_robot_started_inside_an_obstacle_is_a_collision_on_reset_not_a_nan():
-    sc = single_obstacle_scenario(Obstacle(0.0, 0.0, 0.2, 0.3))
-    rec = FormationSim(sc).reset()
+    # a scenario that starts a robot there is refused (tests/test_config.py); the simulator's own
+    # reset takes any poses
+    sc = single_obstacle_scenario(Obstacle(1.0, 0.0, 0.2, 0.3))
+    rec = FormationSim(sc).reset(poses=[[(1.0, 0.0, 0.0)]])
     assert rec.in_collision[0, 0] and rec.collided[0, 0]
     assert not np.isnan(rec.robot).any() and not np.isnan(rec.team).any()
     assert np.isfinite(rec.gamma).all() and np.isfinite(rec.grad_gamma).all() and np.isfinite(rec.f_obj).all()

@@ -4,8 +4,12 @@ A :class:`Scenario` is everything that defines a formation task: the centre
 path, the formation offsets, the obstacles, the path-parameter law, the robot
 limits and the simulation options. It is flat so any field can be overridden
 by keyword (``scenario.replace(dt=0.05, path_law="P1")``). Validation lives
-here, in one place: a bad value raises ``ValueError`` naming the field and what
-is allowed, and no half-built object exists.
+here, in one place (each value by the checks of :mod:`.checks`, named here too): a
+bad value raises ``ValueError`` naming the field and what is allowed, and no
+half-built object exists. A scenario whose robots would start in collision (two
+place-holders within a robot's collision distance, or one within an obstacle's)
+is refused: in the paper's model a collision is the failure itself, so such a
+task has failed before its first step.
 """
 
 from __future__ import annotations
@@ -18,8 +22,26 @@ from typing import Any
 
 import numpy as np
 
-from .formation import LAW_CODES
+from .checks import (
+    SMALL_ARRAY as SMALL_ARRAY,
+)
+from .checks import (
+    all_finite as all_finite,
+)
+from .checks import (
+    check_bool as check_bool,
+)
+from .checks import (
+    check_choice,
+    check_int,
+    check_number,
+    real_array,
+    reject_unknown,
+    shown,
+)
+from .formation import LAW_CODES, centre_frame, place_holder
 from .paths import Path, make_path
+from .potential import in_singular_region
 
 #: Names of the path-parameter laws (eqs. 14-20), from the kernels' one table.
 PATH_LAWS = tuple(LAW_CODES)
@@ -36,68 +58,6 @@ def law_choice(text: str) -> str:
 
 LAW_FORMS = ("normalised", "literal")
 COLLISION_MODELS = ("paper", "body")
-
-
-#: Up to this many entries, :func:`all_finite` sums a Python list (a third of ``ndarray.sum``'s
-#: fixed cost, which dominates for one env's actions).
-SMALL_ARRAY = 64
-
-
-def all_finite(a: np.ndarray) -> bool:
-    """Whether every entry of the float array ``a`` is finite. The sum is the cheap test (it is
-    finite when every entry is, unless it overflows); only a non-finite sum looks at each entry."""
-    total = sum(a.ravel().tolist()) if a.size <= SMALL_ARRAY else a.sum()
-    return math.isfinite(total) or bool(np.isfinite(a).all())
-
-
-def check_number(
-    name: str,
-    value: Any,
-    *,
-    low: float | None = None,
-    high: float | None = None,
-    low_open: bool = False,
-    high_open: bool = False,
-) -> float:
-    """``value`` as a float, or a ValueError naming ``name`` and the allowed range."""
-    lo_b = "(" if low_open else "["
-    hi_b = ")" if high_open else "]"
-    allowed = f"{lo_b}{'-inf' if low is None else low}, {'inf' if high is None else high}{hi_b}"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number in {allowed}, got {value!r}")
-    v = float(value)
-    ok = math.isfinite(v)
-    if ok and low is not None:
-        ok = v > low if low_open else v >= low
-    if ok and high is not None:
-        ok = v < high if high_open else v <= high
-    if not ok:
-        raise ValueError(f"{name} must be a finite number in {allowed}, got {value!r}")
-    return v
-
-
-def check_int(name: str, value: Any, *, low: int, high: int | None = None) -> int:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, np.integer))
-        or value < low
-        or (high is not None and value > high)
-    ):
-        allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ValueError(f"{name} must be an integer {allowed}, got {value!r}")
-    return int(value)
-
-
-def check_choice(name: str, value: Any, choices: tuple) -> Any:
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
-    return value
-
-
-def reject_unknown(where: str, given: Mapping, allowed) -> None:
-    unknown = sorted(set(given) - set(allowed))
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; valid keys: {', '.join(sorted(allowed))}")
 
 
 #: Bounds of positions (offsets, obstacle centres and the workspace) and of obstacle radii, m.
@@ -307,8 +267,13 @@ class Scenario:
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.name, str) or not self.name or not self.name.isprintable():
+            raise ValueError(
+                f"name must be a non-empty string of printable characters (no NUL, newline or other "
+                f"control character), got {shown(self.name)}"
+            )
+        if not isinstance(self.description, str):
+            raise ValueError(f"description must be a string, got {shown(self.description)}")
         if isinstance(self.path, Mapping):
             set_("path", make_path(dict(self.path)))
         if not isinstance(self.path, Path):
@@ -339,8 +304,11 @@ class Scenario:
                 raise ValueError(f"workspace must be (xmin, xmax, ymin, ymax) with min < max, got {ws}")
             set_("workspace", ws)
         if not isinstance(self.meta, Mapping):
-            raise ValueError(f"meta must be a table, got {self.meta!r}")
+            raise ValueError(f"meta must be a table, got {shown(self.meta)}")
         set_("meta", dict(self.meta))
+        hit = start_collision(self, self.start_positions())
+        if hit is not None:
+            raise ValueError(f"the robots would start in collision, on their place-holders at s = 0: {hit}")
 
     # -- derived --------------------------------------------------------------------------
     @property
@@ -354,6 +322,16 @@ class Scenario:
     @property
     def n_robots(self) -> int:
         return len(self.offsets)
+
+    def start_positions(self) -> np.ndarray:
+        """``(N, 2)`` positions of the place-holders at ``s = 0``, m: where the robots start before
+        the initial noise (eq. 3, by the kernels' own :func:`~vs_formation_env.formation.place_holder`)."""
+        d = self.path.evaluate(0.0)
+        (x0, y0), (xs, ys), (xss, yss), (xsss, ysss) = d.tolist()
+        th0, th0_s, th0_ss = centre_frame(xs, ys, xss, yss, xsss, ysss)
+        return np.array(
+            [place_holder(x0, y0, xs, ys, xss, yss, th0, th0_s, th0_ss, lx, ly, 1.0)[:2] for lx, ly in self.offsets]
+        )
 
     @property
     def episode_time_limit(self) -> float:
@@ -451,11 +429,44 @@ def _seq(value, name, length=None):
     return value
 
 
+def start_collision(sc: Scenario, positions, obstacles: bool = True) -> str | None:
+    """What is in collision when the robots of ``sc`` stand at ``positions`` (``(N, 2)``, m) at
+    ``t = 0``, under the scenario's collision model, in words; None when nothing is. The test is the
+    simulator's own (:func:`~vs_formation_env.potential.in_singular_region`): two robots collide
+    within ``robot_r`` of each other, a robot and an obstacle within the obstacle's ``r`` (each
+    inflated by ``body_radius`` under ``collision_model="body"``). Obstacles stand at ``(x, y)`` at
+    ``t = 0``, moving or not; ``obstacles`` False checks the robots against each other only."""
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    body = sc.collision_model == "body"
+    infl = sc.body_radius if body else 0.0
+    model = f"under collision_model {sc.collision_model!r}"
+    rr = sc.robot_r + infl
+    gap = pos[:, None, :] - pos[None, :, :]
+    d2 = np.ascontiguousarray((gap**2).sum(axis=-1))
+    hits = np.argwhere(np.triu(in_singular_region(d2, rr), k=1))
+    if hits.size:
+        i, j = hits[0].tolist()
+        radius = "robot_r + body_radius" if body else "robot_r"
+        return (
+            f"robots {i} and {j} are {math.sqrt(d2[i, j]):.4g} m apart, within the collision "
+            f"distance of two robots ({radius} = {rr:g} m {model})"
+        )
+    for m, o in enumerate(sc.obstacles if obstacles else ()):
+        r = o.r + infl
+        d2 = np.ascontiguousarray(((pos - (o.x, o.y)) ** 2).sum(axis=-1))
+        inside = np.flatnonzero(in_singular_region(d2, r))
+        if inside.size:
+            i = int(inside[0])
+            radius = "r + body_radius" if body else "r"
+            return (
+                f"robot {i} is {math.sqrt(d2[i]):.4g} m from the centre of obstacles[{m}], within "
+                f"its collision distance ({radius} = {r:g} m {model})"
+            )
+    return None
+
+
 def _check_offsets(offsets) -> tuple:
-    try:
-        arr = np.asarray(offsets, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"offsets must be an (N, 2) list of (lx, ly) pairs, got {offsets!r}") from None
+    arr = real_array("offsets", offsets)
     if arr.size == 0:
         raise ValueError("offsets must hold at least one (lx, ly) pair (an empty formation has no robots)")
     if arr.ndim != 2 or arr.shape[1] != 2:

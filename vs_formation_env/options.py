@@ -14,7 +14,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from .config import FIELD_NAMES, check_choice, check_int, check_number, reject_unknown
+from .config import FIELD_NAMES, check_bool, check_choice, check_int, check_number, reject_unknown
 from .controllers import C1Gains
 from .observation import ObsLayout
 
@@ -114,7 +114,7 @@ class EnvOptions:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             checked = check_option(f.name, value)
-            if checked is not value:  # the gains' table form
+            if checked is not value:  # the gains' table form; a numpy bool as a bool
                 object.__setattr__(self, f.name, checked)
 
     @property
@@ -162,7 +162,8 @@ def option_help(name: str) -> str:
 
 def check_option(name: str, value: Any, label: str | None = None) -> Any:
     """``value`` checked against the declaration of option ``name``: a ValueError naming ``label``
-    (default ``name``) and what is allowed. Returns ``value``, the gains' table form as :class:`C1Gains`."""
+    (default ``name``) and what is allowed. Returns ``value``, the gains' table form as :class:`C1Gains`
+    and a switch as a Python bool."""
     meta = declaration(name).metadata
     label = name if label is None else label
     kind = meta["kind"]
@@ -171,8 +172,7 @@ def check_option(name: str, value: Any, label: str | None = None) -> Any:
     if kind == "choice":
         check_choice(label, value, meta["choices"])
     elif kind == "switch":
-        if not isinstance(value, bool):
-            raise ValueError(f"{label} must be True or False, got {value!r}")
+        return check_bool(label, value)
     elif kind == "number":
         low, high, low_open = meta["range"]
         check_number(label, value, low=low, high=high, low_open=low_open)

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._jit import jit
+from .checks import real, real_array, shown
 
 # Column layout of a segment row.
 S0, DURATION = 0, 1
@@ -181,14 +182,23 @@ def _row(s0, duration, x_poly=(0, 0, 0, 0), y_poly=(0, 0, 0, 0), x_sin=(), y_sin
 
 
 def _check_positive(name, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    v = real(value)
+    if v is None or not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be a finite number > 0, got {shown(value)}")
+    return v
+
+
+def _check_finite(name, value):
+    v = real(value)
+    if v is None or not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {shown(value)}")
+    return v
 
 
 def _check_point(name, value):
-    arr = np.asarray(value, dtype=np.float64)
+    arr = real_array(name, value)
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be a finite (x, y) pair, got {value!r}")
+        raise ValueError(f"{name} must be a finite (x, y) pair, got {shown(value)}")
     return arr
 
 
@@ -203,27 +213,27 @@ def piecewise(start: Sequence[float], heading: float, moves: Sequence[Sequence],
     :param speed: the design speed along the path, m/s (``|R0'(s)|``).
     """
     p = _check_point("start", start)
-    th = float(heading)
-    if not math.isfinite(th):
-        raise ValueError(f"heading must be finite, got {heading!r}")
+    th = _check_finite("heading", heading)
     _check_positive("speed", speed)
-    if len(moves) == 0:
-        raise ValueError("moves must hold at least one ('line', length) or ('arc', radius, angle_deg)")
+    if not isinstance(moves, (list, tuple)) or len(moves) == 0:
+        raise ValueError("moves must be a list of at least one ('line', length) or ('arc', radius, angle_deg)")
     rows, s0 = [], 0.0
     for n, move in enumerate(moves):
+        if not isinstance(move, (list, tuple)):
+            raise ValueError(f"moves[{n}] must be ('line', length) or ('arc', radius, angle_deg), got {shown(move)}")
         kind = move[0] if len(move) else None
         if kind == "line" and len(move) == 2:
-            length = float(move[1])
-            _check_positive(f"moves[{n}] line length", length)
+            length = _check_positive(f"moves[{n}] line length", move[1])
             c, sn = math.cos(th), math.sin(th)
             duration = length / speed
             rows.append(_row(s0, duration, (p[0], speed * c, 0, 0), (p[1], speed * sn, 0, 0)))
             p = p + length * np.array([c, sn])
         elif kind == "arc" and len(move) == 3:
-            radius, angle = float(move[1]), math.radians(float(move[2]))
-            _check_positive(f"moves[{n}] arc radius", radius)
-            if not (math.isfinite(angle) and angle != 0.0):
-                raise ValueError(f"moves[{n}] arc angle must be finite and non-zero, got {move[2]!r}")
+            radius = _check_positive(f"moves[{n}] arc radius", move[1])
+            angle = real(move[2])
+            if angle is None or not (math.isfinite(angle) and angle != 0.0):
+                raise ValueError(f"moves[{n}] arc angle must be finite and non-zero, got {shown(move[2])}")
+            angle = math.radians(angle)
             sigma = math.copysign(1.0, angle)
             centre = p + sigma * radius * np.array([-math.sin(th), math.cos(th)])
             phi0 = th - sigma * math.pi / 2
@@ -243,7 +253,7 @@ def piecewise(start: Sequence[float], heading: float, moves: Sequence[Sequence],
             p = centre + radius * np.array([math.cos(phi), math.sin(phi)])
             th += angle
         else:
-            raise ValueError(f"moves[{n}] must be ('line', length) or ('arc', radius, angle_deg), got {tuple(move)!r}")
+            raise ValueError(f"moves[{n}] must be ('line', length) or ('arc', radius, angle_deg), got {shown(move)}")
         s0 += duration
     spec = dict(
         kind="piecewise",
@@ -275,8 +285,11 @@ def arc(center: Sequence[float], radius: float, start_angle: float, sweep: float
     through ``sweep`` rad (positive: counter-clockwise) at constant ``speed``."""
     c = _check_point("center", center)
     _check_positive("radius", radius)
-    if not (math.isfinite(sweep) and sweep != 0):
-        raise ValueError(f"sweep must be finite and non-zero, got {sweep!r}")
+    start_angle = _check_finite("start_angle", start_angle)
+    sweep_v = real(sweep)
+    if sweep_v is None or not (math.isfinite(sweep_v) and sweep_v != 0):
+        raise ValueError(f"sweep must be finite and non-zero, got {shown(sweep)}")
+    sweep = sweep_v
     sigma = math.copysign(1.0, sweep)
     start = c + radius * np.array([math.cos(start_angle), math.sin(start_angle)])
     path = piecewise(start, start_angle + sigma * math.pi / 2, [("arc", radius, math.degrees(sweep))], speed)
@@ -337,7 +350,7 @@ def lemniscate(center: Sequence[float] = (0.0, 0.0), a: float = 3.0, speed: floa
 def spline(waypoints: Sequence[Sequence[float]], speed: float = 0.2) -> Path:
     """A natural cubic spline through ``waypoints`` (at least 2 distinct, consecutive
     points), with knots spaced by chord length / ``speed``."""
-    pts = np.asarray(waypoints, dtype=np.float64)
+    pts = real_array("waypoints", waypoints)
     if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2 or not np.all(np.isfinite(pts)):
         raise ValueError(f"waypoints must be a finite (n >= 2, 2) array, got shape {pts.shape}")
     _check_positive("speed", speed)
@@ -418,8 +431,8 @@ def make_path(spec: dict) -> Path:
         raise ValueError(f"path spec must be a table with a 'kind' key (one of {', '.join(PATH_KINDS)})")
     kwargs = dict(spec)
     kind = kwargs.pop("kind")
-    if kind not in _BUILDERS:
-        raise ValueError(f"path kind {kind!r} is unknown; allowed: {', '.join(PATH_KINDS)}")
+    if not isinstance(kind, str) or kind not in _BUILDERS:
+        raise ValueError(f"path kind {shown(kind)} is unknown; allowed: {', '.join(PATH_KINDS)}")
     import inspect
 
     params = inspect.signature(_BUILDERS[kind]).parameters

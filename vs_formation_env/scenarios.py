@@ -403,6 +403,8 @@ def load_toml(path: str | os.PathLike, **overrides) -> Scenario:
         raise ValueError(f"{where} is not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{where} is not valid TOML: {exc}") from None
+    except RecursionError:  # the parser recurses into each nested array or inline table
+        raise ValueError(f"{where} nests arrays or tables too deeply to read") from None
     data.setdefault("name", os.path.splitext(os.path.basename(os.fspath(path)))[0])
     try:
         sc = Scenario.from_dict(data)
