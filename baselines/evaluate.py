@@ -27,7 +27,9 @@ Outputs under ``--out``, which is replaced whole at the end of a run (a reader
 sees the old set of files or the new one, never a mix; a second run into the
 same folder is refused while the first runs): ``results.json`` (schema ``RESULTS_SCHEMA``), ``results.csv``,
 ``summary.md``, PNG figures of each job's first seed (trajectories with the
-formation polygon, tracking errors, F_obj over time) and, with ``--paper``,
+formation polygon, tracking errors, F_obj over time), the recorded trajectories of those seeds
+(``records.npz`` and its index ``records.json``) and ``replay.html``, the runs as one
+self-contained page (``--no-html``: none; ``vs_formation_env/replay.py``) and, with ``--paper``,
 ``paper_report.md`` and ``paper_claims.png``. Every file is written to a
 temporary name and renamed. Bad input: a one-line error and exit code 2,
 before anything is run or written.
@@ -464,6 +466,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--no-figures", action="store_true", help="the same as --figures none")
     ap.add_argument("--hide-bodies", action="store_true", help="do not draw the robots' bodies in the figures")
+    ap.add_argument(
+        "--html",
+        dest="html",
+        action="store_true",
+        help="write replay.html, the recorded seeds as one self-contained page (default: on with the figures)",
+    )
+    ap.add_argument("--no-html", dest="html", action="store_false", help="do not write replay.html")
+    ap.set_defaults(html=None)  # None: with the figures
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     return ap
 
@@ -513,7 +523,9 @@ def plan(args) -> list[Job]:
 
 
 #: The files a run writes into ``--out`` (besides PNG figures).
-OUTPUT_FILES = frozenset({"results.json", "results.csv", "summary.md", "paper_report.md"})
+OUTPUT_FILES = frozenset(
+    {"results.json", "results.csv", "summary.md", "paper_report.md", "records.json", "records.npz", "replay.html"}
+)
 
 
 def is_previous_output(path: str) -> bool:
@@ -605,6 +617,7 @@ def _main(args, held: dict) -> int:
                 args.out,
                 config,
                 figures=args.figures != "none",
+                html=args.html,
                 quiet=args.quiet,
                 bodies=not args.hide_bodies,
                 paper=args.paper,
@@ -632,14 +645,20 @@ def run_and_write(
     paper: bool = False,
     baseline: str | tuple[str, ...] | None = None,
     bodies: bool = True,
+    html: bool | None = None,
 ) -> list[dict]:
-    """Run every job and write results.json, results.csv, summary.md (and figures, the paper report)."""
+    """Run every job and write results.json, results.csv, summary.md (and figures, the paper report).
+
+    :param html: write the records and ``replay.html`` (None: when ``figures``); the records are
+        written whenever figures or the page are."""
+    html = figures if html is None else html
     bar = None if quiet else _progress(len(jobs))
     runs, trajectories = [], {}
     for n, job in enumerate(jobs):
         if bar:
             bar(n, job)
-        job_runs, traj, sim = run_job(job, record=(figures or paper) and bool(job.record), progress=bar and bar.tick)
+        recording = figures or html or paper
+        job_runs, traj, sim = run_job(job, record=recording and bool(job.record), progress=bar and bar.tick)
         runs.extend(job_runs)
         if traj is not None:
             trajectories[job.key] = (traj, sim, [job.seeds[i] for i in job.record])
@@ -665,6 +684,14 @@ def run_and_write(
             from . import figures as figs
 
             figs.write_all({k: v for k, v in trajectories.items() if _figure_job(k, paper, jobs)}, tmp, bodies)
+        if figures or html:  # the recorded seeds, and the page that replays them (vs_formation_env/replay.py)
+            from vs_formation_env import replay
+
+            recorded = {k: v for k, v in trajectories.items() if _figure_job(k, paper, jobs)}
+            if recorded:
+                replay.write_records(recorded, tmp, runs)
+                if html:
+                    replay.write_replay(tmp, os.path.join(tmp, "replay.html"), os.path.basename(os.path.abspath(out)))
         if paper:
             write_text(os.path.join(tmp, "paper_report.md"), paper_report(judged, comps))
             if figures:
@@ -675,6 +702,8 @@ def run_and_write(
         print(
             f"wrote {out}/results.json, results.csv, summary.md"
             + (", figures" if figures else "")
+            + (", records" if figures or html else "")
+            + (", replay.html" if html else "")
             + (", paper_report.md" if paper else "")
         )
     return runs

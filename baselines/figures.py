@@ -18,6 +18,7 @@ import numpy as np
 
 from vs_formation_env.io import atomic_path
 from vs_formation_env.render import obstacle_trail
+from vs_formation_env.replay import spells
 
 POLYGON_EVERY = 4.0  # s
 LABEL_BOX = dict(boxstyle="round,pad=0.15", fc="white", ec="0.6", lw=0.5, alpha=0.85)  # event times
@@ -46,9 +47,9 @@ def _slug(*parts) -> str:
 
 
 def _events(flags: np.ndarray) -> list[tuple[int, int]]:
-    """``(step, robot)`` where a ``(T, N)`` flag turns on (a collision, a robot getting trapped)."""
-    on = flags & ~np.vstack([np.zeros((1, flags.shape[1]), dtype=bool), flags[:-1]])
-    return [(int(k), int(i)) for k, i in zip(*np.nonzero(on), strict=True)]
+    """``(step, robot)`` where a ``(T, N)`` flag turns on (a collision, a robot getting trapped): the
+    starts of the replay's spells, ordered by step then robot."""
+    return [(on, i) for i, on, _ in spells(flags)]
 
 
 def trajectory_figure(traj: dict, sim, title: str, path: str, column: int = 0, bodies: bool = True) -> None:

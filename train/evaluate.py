@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--seeds", default=f"{TEST_SEEDS[0]}-{TEST_SEEDS[-1]}", help="e.g. 1000000-1000099 or 2000000-2000019"
     )
-    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures and replay.html")
     ap.add_argument(
         "--torch",
         action="store_true",

@@ -22,9 +22,14 @@ from .sim import FormationSim
 
 @dataclass
 class Trajectory:
-    """What a rollout recorded for plotting, per step: arrays with a leading time axis.
+    """What a rollout recorded for plotting and the replay, per step: arrays with a leading time axis.
 
     :param envs: the envs recorded (their order is the second axis of every array); None: all.
+
+    Beside the poses, place-holders (``desired_pose``), flags and F_obj: ``centre`` the virtual
+    structure's centre pose, ``gamma`` F = sum_i Gamma_i and ``tracking`` each robot's e_i (the two
+    terms of F_obj, eq. 39), ``sdot`` s', and ``obstacles`` the ``(x, y, r, R)`` rows of the
+    simulator's obstacle table (zero-padded; ``sim.obstacle_table`` counts the real rows).
     """
 
     envs: np.ndarray | None = None
@@ -34,12 +39,18 @@ class Trajectory:
     formation_error: list = field(default_factory=list)
     f_obj: list = field(default_factory=list)
     s: list = field(default_factory=list)
+    sdot: list = field(default_factory=list)
+    gamma: list = field(default_factory=list)
+    tracking: list = field(default_factory=list)
+    centre: list = field(default_factory=list)
+    obstacles: list = field(default_factory=list)
     collided: list = field(default_factory=list)
     trapped: list = field(default_factory=list)
     failed: list = field(default_factory=list)
 
-    def add(self, rec, trapped=None) -> None:
-        """Append the step of ``rec``; ``trapped``: the ``(B, N)`` trapped flags of the metrics."""
+    def add(self, rec, trapped=None, obstacles=None) -> None:
+        """Append the step of ``rec``; ``trapped``: the ``(B, N)`` trapped flags of the metrics;
+        ``obstacles``: the ``(B, M, >= 4)`` obstacle table now (None: no obstacles)."""
         ids = slice(None) if self.envs is None else self.envs
         self.collided.append(rec.collided[ids].copy())
         if trapped is None:
@@ -52,6 +63,13 @@ class Trajectory:
         self.formation_error.append(rec.formation_error[ids].copy())
         self.f_obj.append(rec.f_obj[ids].copy())
         self.s.append(rec.s[ids].copy())
+        self.sdot.append(rec.sdot[ids].copy())
+        self.gamma.append(rec.F[ids].copy())
+        self.tracking.append(rec.tracking_term[ids].copy())
+        self.centre.append(rec.centre_pose[ids].copy())
+        if obstacles is None:
+            obstacles = np.zeros((rec.t.shape[0], 0, 4))
+        self.obstacles.append(obstacles[ids, :, :4].copy())
 
     def arrays(self) -> dict:
         """Every recorded quantity stacked over time: ``(T, len(envs), ...)``."""
@@ -92,7 +110,7 @@ def rollout(
     elif record_trajectory is not False and len(record_trajectory):
         traj = Trajectory(envs=np.asarray(record_trajectory, dtype=np.int64))
     if traj is not None:
-        traj.add(rec)
+        traj.add(rec, obstacles=sim.obstacle_table[0])
     running = np.ones(sim.n_envs, dtype=bool)
     horizon = max(sc.episode_time_limit for sc in sim.scenarios)
     while running.any():
@@ -100,7 +118,7 @@ def rollout(
         terms, cost = reward_terms(rec, sim.params, weights, scored)
         metrics.update(rec, sim.dt, np.flatnonzero(running), terms, cost)
         if traj is not None:
-            traj.add(rec, metrics.trapped)
+            traj.add(rec, metrics.trapped, sim.obstacle_table[0])
         terminated, truncated = clock.update(rec)
         running &= ~(terminated | truncated)
         if progress is not None:
