@@ -302,8 +302,8 @@ def comparisons(runs: list[dict], baseline: str | tuple[str, ...] | None) -> lis
     per (scenario, law, dt, perturb) cell."""
     if baseline is None:
         return []
-    if isinstance(baseline, tuple):
-        return [c for b in baseline for c in comparisons(runs, b)]
+    if isinstance(baseline, tuple):  # a policy is not compared again with a baseline it was compared with
+        return [c for k, b in enumerate(baseline) for c in comparisons(runs, b) if c["policy"] not in baseline[:k]]
     cells: dict[tuple, dict[str, list]] = {}
     for r in runs:
         sc, pol, law, dt, perturb = run_key(r)

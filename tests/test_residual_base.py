@@ -95,3 +95,15 @@ def test_the_base_is_a_checked_option_saved_and_restored_with_the_model(tmp_path
     # a config saved before the option existed trained on C1
     legacy = {k: v for k, v in options.to_dict().items() if k != "residual_base"}
     assert vfe.EnvOptions.from_dict(legacy).residual_base == "c1"
+
+
+@pytest.mark.parametrize("text", ["{not json", "[1, 2]", "\xff\xfe"], ids=["corrupt", "not an object", "not utf-8"])
+def test_a_models_unreadable_config_is_one_line_naming_the_file(tmp_path, text, capsys):
+    from train import evaluate
+
+    (tmp_path / "model.zip").write_bytes(b"PK")
+    (tmp_path / "model.config.json").write_bytes(text.encode("latin-1"))
+    assert evaluate.main(["--model", str(tmp_path / "model.zip"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "model.config.json" in err and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()

@@ -83,8 +83,14 @@ def read_config(model_path: str) -> dict:
     own = os.path.splitext(os.path.abspath(model_path))[0] + ".config.json"
     for path in [own] + [os.path.join(candidate, CONFIG_NAME) for candidate in (folder, os.path.dirname(folder))]:
         if os.path.isfile(path):
-            with open(path, encoding="utf-8") as fh:
-                return json.load(fh)
+            try:
+                with open(path, encoding="utf-8") as fh:
+                    config = json.load(fh)
+            except (OSError, ValueError) as exc:  # unreadable, cut short, not UTF-8, not JSON
+                raise CheckpointError(f"the model's config {path!r} cannot be read as JSON ({exc})") from None
+            if not isinstance(config, dict):
+                raise CheckpointError(f"the model's config {path!r} holds no JSON object of the model's task")
+            return config
     raise CheckpointError(f"no {CONFIG_NAME} beside {model_path!r}: it records the env options the model needs")
 
 
