@@ -1,9 +1,12 @@
-"""Paired statistics for comparing two policies run on the same seeds (one implementation each).
+"""Paired statistics for comparing two policies run on the same seeds, and the suite's aggregates
+over levels (one implementation each).
 
 The closed loop is chaotic after about 10 s, so one seed's outcome swings under
 small changes, and a verdict from a few seeds can be noise. Everything here is
 *paired*: policy A and baseline B ran on the same seed (the same field and the
 same start), so per-seed differences and ratios cancel what the seeds share.
+
+One level (``baselines.evaluate --baseline``):
 
 * :func:`bootstrap_ci`: percentile interval of a statistic, resampling seeds
   (pairs stay together) with a fixed generator, so a report is reproducible.
@@ -12,12 +15,23 @@ same start), so per-seed differences and ratios cancel what the seeds share.
   pairs without ties, else the normal approximation with tie and continuity
   corrections).
 * :func:`paired_comparison`: every figure of a comparison table for one metric.
+
+Over levels (``baselines.suite``), with the ``rliable`` package (Agarwal et al. 2021; the
+``suite`` extra), imported when first used so that the one-level statistics need no extra:
+
+* :func:`stratified_ci`: rliable's stratified bootstrap, each level's seeds resampled within
+  that level, with the percentile interval; levels may hold different numbers of seeds.
+* :func:`column_ci`: the same for a ``(seeds, settings)`` table, one interval per column.
+* :func:`aggregates`: rliable's IQM, median and mean of a suite's scores;
+  :func:`paired_improvement` and :func:`unpaired_improvement`: the probability of improvement;
+  :func:`profile`: the performance profile (rliable's score distribution).
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -33,7 +47,17 @@ def bootstrap_ci(
     samples: np.ndarray, statistic: Callable[[np.ndarray], float], level: float = 0.95
 ) -> tuple[float, float] | None:
     """Percentile bootstrap interval of ``statistic`` over the rows of ``samples`` (resampled with
-    replacement, :data:`N_BOOTSTRAP` times). ``None`` for fewer than two rows."""
+    replacement, :data:`N_BOOTSTRAP` times). ``None`` for fewer than two rows.
+
+    Kept beside rliable (:func:`stratified_ci`) on purpose. It serves one level's paired
+    statistics: the ratio of means of the pairs (the rows are (policy, baseline) pairs, and the
+    statistic is not a function of one score per seed), the mean difference and the per-seed
+    ratios' mean and median, where a resample that leaves no positive baseline mean is dropped
+    (rliable's bootstrap would fail on it). With one level, rliable's stratified bootstrap of a
+    mean is this same percentile bootstrap; moving these intervals onto it would make
+    ``baselines.evaluate`` need the ``suite`` extra (rliable, arch, scipy, pandas) and would
+    move every interval it has reported (another generator stream), for no change in method.
+    """
     samples = np.asarray(samples, dtype=float)
     n = samples.shape[0]
     if n < 2:
@@ -145,3 +169,148 @@ def paired_comparison(policy: list, baseline: list) -> dict:
             median_ratio_ci95=bootstrap_ci(ratios, np.median),
         )
     return out
+
+
+# ---- the suite's aggregates over levels (rliable) -------------------------------------------
+def _rliable():
+    """rliable's ``library`` and ``metrics`` modules, or an ImportError naming the extra."""
+    try:
+        from rliable import library, metrics
+    except ImportError:
+        raise ImportError('the suite\'s statistics need rliable: pip install -e ".[suite]"') from None
+    return library, metrics
+
+
+@functools.cache
+def _bootstraps() -> tuple[type, type]:
+    """rliable's two stratified bootstraps, drawing from their own generator.
+
+    rliable 1.2's ``StratifiedBootstrap.update_indices`` (and ``StratifiedIndependentBootstrap``'s
+    ``_get_indices``) draw with ``np.random.choice``, numpy's global state, whatever
+    ``random_state`` they are given: arch stores that generator, rliable never reads it. These
+    subclasses draw the same indices (a run index per cell, each level resampled within itself)
+    from arch's ``generator``, so an interval depends on its seed only and no global state moves.
+    """
+    library, _ = _rliable()
+
+    class Stratified(library.StratifiedBootstrap):
+        def update_indices(self):
+            indices = self.generator.choice(self._num_items, self._args_shape, replace=True)
+            return (indices, *self._strata_indices)
+
+    class StratifiedIndependent(library.StratifiedIndependentBootstrap):
+        def _get_indices(self, num_runs, array_shape, strata_indices):
+            return (self.generator.choice(num_runs, array_shape, replace=True), *strata_indices)
+
+    return Stratified, StratifiedIndependent
+
+
+def stratified_ci(
+    strata: Sequence,
+    statistic: Callable[..., np.ndarray],
+    reps: int = N_BOOTSTRAP,
+    level: float = 0.95,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(point, low, high)`` of ``statistic(*strata)``: rliable's stratified bootstrap with the
+    percentile interval, each stratum (a level's per-seed values, any length) resampled with
+    replacement within itself, ``reps`` times, from a generator seeded with ``seed``.
+
+    :param statistic: takes one ``(n_k, 1)`` array per stratum and returns a 1-D array (several
+        statistics share one bootstrap).
+    :returns: three arrays of the statistic's length. A suite whose every stratum has one value
+        has no spread to resample: its interval is the point itself.
+    """
+    arrays = [np.asarray(s, dtype=float).reshape(-1, 1) for s in strata]
+    if not arrays or any(a.shape[0] == 0 for a in arrays):
+        raise ValueError("every stratum needs at least one value")
+    point = np.atleast_1d(np.asarray(statistic(*arrays), dtype=float))
+    if all(a.shape[0] == 1 for a in arrays):
+        return point, point.copy(), point.copy()
+    _, independent = _bootstraps()
+    bs = independent(*arrays, seed=np.random.default_rng(seed))
+    ci = bs.conf_int(statistic, reps=reps, size=level, method="percentile")
+    return point, np.asarray(ci[0], dtype=float), np.asarray(ci[1], dtype=float)
+
+
+def column_ci(
+    table: np.ndarray, reps: int = N_BOOTSTRAP, level: float = 0.95, seed: int = BOOTSTRAP_SEED
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(iqm, low, high)`` per column of a ``(seeds, settings)`` table: each column's IQM (rliable's
+    25% trimmed mean, taken per column) with rliable's stratified bootstrap, the columns the strata."""
+    from scipy.stats import trim_mean
+
+    table = np.asarray(table, dtype=float)
+    if table.ndim != 2 or table.shape[0] == 0:
+        raise ValueError(f"table must be (seeds, settings) with at least one seed, got shape {table.shape}")
+
+    def per_column(x):
+        return trim_mean(x, proportiontocut=0.25, axis=0)
+
+    point = per_column(table)
+    if table.shape[0] == 1:
+        return point, point.copy(), point.copy()
+    stratified, _ = _bootstraps()
+    bs = stratified(table, seed=np.random.default_rng(seed))
+    ci = bs.conf_int(per_column, reps=reps, size=level, method="percentile")
+    return point, np.asarray(ci[0], dtype=float), np.asarray(ci[1], dtype=float)
+
+
+#: What :func:`aggregates` returns, in order (then one IQM per stratum).
+AGGREGATES = ("iqm", "median", "mean")
+
+
+def aggregates(*strata: np.ndarray) -> np.ndarray:
+    """``[IQM, median, mean, IQM of stratum 1, ...]`` of per-level score arrays, as rliable
+    defines them: the IQM (``metrics.aggregate_iqm``) over every run of every level pooled, the
+    median and the mean (``aggregate_median``, ``aggregate_mean``) of the levels' mean scores,
+    then each level's own IQM. A statistic for :func:`stratified_ci`."""
+    _, metrics = _rliable()
+    flat = np.concatenate([np.ravel(s) for s in strata])
+    means = np.array([[float(np.mean(s)) for s in strata]])  # (1 run, K levels): one mean per level
+    own = [metrics.aggregate_iqm(np.ravel(s)) for s in strata]
+    return np.array([metrics.aggregate_iqm(flat), metrics.aggregate_median(means), metrics.aggregate_mean(means), *own])
+
+
+def paired_improvement(x_strata: Sequence, y_strata: Sequence) -> list[np.ndarray]:
+    """Per level, the per-seed outcome of X against Y on the same seed: 1 where X scores higher,
+    1/2 where they tie, 0 where lower. Their mean over seeds, averaged over levels
+    (:func:`mean_of_levels`), is the paired probability of improvement P(X > Y) on a seed."""
+    out = []
+    for x, y in zip(x_strata, y_strata, strict=True):
+        x, y = np.ravel(np.asarray(x, dtype=float)), np.ravel(np.asarray(y, dtype=float))
+        if x.shape != y.shape:
+            raise ValueError(f"paired strata must hold the same seeds, got {x.size} and {y.size} values")
+        out.append((x > y) + 0.5 * (x == y))
+    return out
+
+
+def mean_of_levels(*strata: np.ndarray) -> np.ndarray:
+    """rliable's ``aggregate_mean`` of per-level arrays: the mean over levels of each level's mean."""
+    _, metrics = _rliable()
+    return np.atleast_1d(metrics.aggregate_mean(np.array([[float(np.mean(s)) for s in strata]])))
+
+
+def unpaired_improvement(x_strata: Sequence, y_strata: Sequence) -> float:
+    """rliable's ``metrics.probability_of_improvement`` (Agarwal et al. 2021): per level P(X > Y)
+    for a run of X and an independent run of Y (the Mann-Whitney U statistic over every pair of
+    runs, ties a half), averaged over levels. It ignores the pairing of seeds."""
+    _, metrics = _rliable()
+    per_level = [
+        metrics.probability_of_improvement(np.reshape(x, (-1, 1)), np.reshape(y, (-1, 1)))
+        for x, y in zip(x_strata, y_strata, strict=True)
+    ]
+    return float(np.mean(per_level))
+
+
+def profile(taus: np.ndarray) -> Callable[..., np.ndarray]:
+    """The performance profile at the thresholds ``taus`` as a statistic of per-level arrays:
+    rliable's score distribution (``library.score_distributions``), the fraction of all runs,
+    levels pooled, whose score is above each threshold."""
+    library, _ = _rliable()
+    taus = np.asarray(taus, dtype=float)
+
+    def fraction_above(*strata):
+        return np.asarray(library.score_distributions(np.concatenate([np.ravel(s) for s in strata]), taus))
+
+    return fraction_above

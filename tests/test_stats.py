@@ -50,3 +50,23 @@ def test_paired_comparison_counts_and_ratios():
     assert c["ratio_n"] == 3  # the zero baseline gives no ratio
     assert c["median_ratio"] == pytest.approx(1.0) and c["mean_ratio"] == pytest.approx((0.5 + 1 + 1.5) / 3)
     assert c["mean_difference"] == pytest.approx((-5 + 0 + 20 + 1) / 4)
+
+
+# ---- the suite's aggregates (rliable) ----------------------------------------------------------------
+def test_column_interval_resamples_each_column_within_itself():
+    from baselines.stats import column_ci
+
+    # column 0: {0, 1}, its IQM (two values: none trimmed) 0.5; resamples {0, 0}, {0, 1}, {1, 1} give 0,
+    # 0.5, 1, so the interval is [0, 1]. Column 1: always 5.
+    iqm, lo, hi = column_ci(np.array([[0.0, 5.0], [1.0, 5.0]]), reps=400)
+    assert iqm.tolist() == [0.5, 5.0] and lo.tolist() == [0.0, 5.0] and hi.tolist() == [1.0, 5.0]
+
+
+def test_probability_of_improvement_paired_and_unpaired():
+    from baselines.stats import mean_of_levels, paired_improvement, unpaired_improvement
+
+    x, y = [np.array([2.0, 4.0])], [np.array([1.0, 3.0])]
+    assert mean_of_levels(*paired_improvement(x, y)).tolist() == [1.0]  # higher on both seeds
+    assert unpaired_improvement(x, y) == 0.75  # 2 > 1, 2 < 3, 4 > 1, 4 > 3: three of the four pairs
+    tie = paired_improvement([np.array([1.0, 1.0])], [np.array([1.0, 0.0])])
+    assert tie[0].tolist() == [0.5, 1.0]  # a tie counts a half
