@@ -363,7 +363,20 @@ OUTPUT_NAMES = {
     "results.png",
 }
 #: folders that hold run outputs, and placeholders
-OUTPUT_PREFIXES = ("runs/", "results/", "path/to/", "DIR/", "RUN/", "<", "/tmp/", "$", "out/", "checkpoints/", "eval/")
+OUTPUT_PREFIXES = (
+    "runs/",
+    "results/",
+    "path/to/",
+    "DIR/",
+    "RUN/",
+    "<",
+    "/tmp/",
+    "$",
+    "out/",
+    "checkpoints/",
+    "eval/",
+    "eval_final/",
+)
 REFERENCE = re.compile(r"(?<![\w<>$*{])((?:[\w.-]+/)*[\w.-]*[A-Za-z_][\w-]*\.(?:md|py|toml|png|gif|json|cff|npz))\b")
 
 
