@@ -1,7 +1,8 @@
 """The HTML replay (``vs_formation_env/replay.py``): its records, its decimation, its bad inputs, and
 the page itself in a real headless Chromium (Debian's ``chromium`` and ``chromium-driver``, driven by
 Selenium): no console error, nothing loaded, the robots drawn where the record has them, and the
-slider and the policy picker changing what is drawn. The browser test saves ``docs/replay.png``."""
+slider and the policy picker changing what is drawn. The browser test saves a screenshot (the docs'
+``docs/replay.png`` when ``VFE_REPLAY_SCREENSHOT`` names it)."""
 
 import base64
 import json
@@ -311,6 +312,12 @@ def _check_drawn(chrome, records, view: dict) -> np.ndarray:
     return drawn
 
 
+#: Where the browser test saves its screenshot: a temporary folder, or this path when set (the docs'
+#: picture: ``VFE_REPLAY_SCREENSHOT=docs/replay.png python -m pytest tests/test_replay.py -k browser``),
+#: so that a test run never changes a file of the repository.
+SCREENSHOT_VAR = "VFE_REPLAY_SCREENSHOT"
+
+
 @pytest.mark.slow
 def test_the_page_in_a_browser_draws_the_record(paper_set2, tmp_path):
     page = paper_set2 / "replay.html"
@@ -372,8 +379,9 @@ def test_the_page_in_a_browser_draws_the_record(paper_set2, tmp_path):
         )
         clip = {"x": 0, "y": 0, "width": width, "height": height, "scale": 1}
         shot = chrome.execute_cdp_cmd("Page.captureScreenshot", {"captureBeyondViewport": True, "clip": clip})
-        with atomic_path(ROOT / "docs" / "replay.png") as tmp:
+        picture = pathlib.Path(os.environ.get(SCREENSHOT_VAR) or tmp_path / "replay.png")
+        with atomic_path(picture) as tmp:
             pathlib.Path(tmp).write_bytes(base64.b64decode(shot["data"]))  # the whole page
     finally:
         chrome.quit()
-    assert os.path.getsize(ROOT / "docs" / "replay.png") > 50_000  # a picture, not a blank page
+    assert os.path.getsize(picture) > 50_000  # a picture, not a blank page
