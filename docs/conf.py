@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import re
 import sys
 
 from docutils import nodes
@@ -83,7 +84,18 @@ class CliHelp(SphinxDirective):
         return [nodes.literal_block(text, text, language="text")]
 
 
+def _markdown_headings(app, what, name, obj, options, lines):
+    """The env docstrings follow PettingZoo's convention of Markdown headings (``## Description``);
+    reST shows each as a rubric, followed by a blank line."""
+    out = []
+    for line in lines:
+        m = re.fullmatch(r"(\s*)#{1,6} (.+)", line)
+        out += [f"{m.group(1)}.. rubric:: {m.group(2)}", ""] if m else [line]
+    lines[:] = out
+
+
 def setup(app):
     app.add_directive("cli-help", CliHelp)
     app.connect("source-read", _leave_out_unwritten)
+    app.connect("autodoc-process-docstring", _markdown_headings)
     return {"parallel_read_safe": True}
