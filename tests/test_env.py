@@ -741,3 +741,168 @@ def test_the_old_module_names_warn_and_give_the_same_classes(old, new, name):
         alias = importlib.import_module(f"vs_formation_env.{old}")
     assert getattr(alias, name) is getattr(importlib.import_module(f"vs_formation_env.{new}"), name)
     assert alias.__all__ == [name]
+
+
+def _faces():
+    """Each face, made, reset and stepped, its spaces asked for (the ParallelEnv's once kept it alive)."""
+    from vs_formation_env.gym_vector_env import FormationVectorEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
+
+    def parallel():
+        e = vfe.parallel_env("paper_set1", render_mode="rgb_array")
+        e.reset(seed=0)
+        e.observation_space("robot_0"), e.action_space("robot_0")
+        e.step({a: np.zeros(2) for a in e.agents})
+        e.render()
+        return e, e
+
+    def aec():
+        e = vfe.env("paper_set1")
+        e.reset(seed=0)
+        e.observation_space("robot_0"), e.action_space("robot_0")
+        e.step(np.zeros(2))
+        return e, e.unwrapped
+
+    def gym():
+        e = gymnasium.make("vs_formation_env/Formation-v0", render_mode="rgb_array")
+        e.reset(seed=0)
+        e.step(e.action_space.sample())
+        e.render()
+        return e, e.unwrapped
+
+    def sb3():
+        e = FormationVecEnv("paper_set1", n_envs=2, render_mode="rgb_array")
+        e.reset()
+        e.step(np.zeros((6, 2)))
+        e.env_method("baseline_actions"), e.get_images()
+        return e, e
+
+    def vector():
+        e = FormationVectorEnv(2, "paper_set1", render_mode="rgb_array")
+        e.reset(seed=0)
+        e.step(np.zeros((2, 6)))
+        e.render()
+        return e, e
+
+    return [parallel, aec, gym, sb3, vector]
+
+
+@pytest.mark.parametrize("make", _faces(), ids=lambda f: f.__name__)
+def test_a_dropped_env_is_freed_with_its_figure(make):
+    """No cache or global list keeps an env (or its rgb_array figure) alive once it is dropped."""
+    import gc
+    import weakref
+
+    import matplotlib.pyplot as plt
+
+    figures = len(plt.get_fignums())
+    env, inner = make()
+    alive = weakref.ref(inner)
+    del env, inner
+    gc.collect()
+    assert alive() is None
+    assert len(plt.get_fignums()) == figures  # rgb_array frames are drawn outside pyplot
+
+
+def test_render_and_baseline_actions_before_reset_are_clear_errors():
+    from vs_formation_env.gym_env import FormationGymEnv
+    from vs_formation_env.gym_vector_env import FormationVectorEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
+
+    e = vfe.parallel_env("paper_set1", render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match="render\\(\\) called before reset\\(\\)"):
+        e.render()
+    with pytest.raises(RuntimeError, match="baseline_actions\\(\\) called before reset\\(\\)"):
+        e.baseline_actions()
+    g = FormationGymEnv(render_mode="rgb_array")  # unwrapped: gymnasium.make's order check would say it first
+    with pytest.raises(RuntimeError, match="render\\(\\) called before reset\\(\\)"):
+        g.render()
+    v = FormationVecEnv("paper_set1", n_envs=2, render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match="baseline_actions\\(\\) called before reset\\(\\)"):
+        v.env_method("baseline_actions")
+    with pytest.raises(RuntimeError, match="render\\(\\) called before reset\\(\\)"):
+        v.get_images()
+    with pytest.raises(RuntimeError, match="render\\(\\) called before reset\\(\\)"):
+        FormationVectorEnv(2, "paper_set1", render_mode="rgb_array").render()
+    e.reset(seed=0)
+    assert e.render().shape == (480, 480, 3) and set(e.baseline_actions()) == set(e.agents)
+
+
+def test_the_sb3_vecenv_gives_each_slot_its_own_baseline_action_and_shares_its_attributes():
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
+
+    v = FormationVecEnv("paper_set1", n_envs=2)
+    v.reset()
+    rows = v.baseline_actions()
+    assert rows.shape == (6, 2)
+    per_slot = v.env_method("baseline_actions")
+    assert len(per_slot) == 6 and all(np.array_equal(per_slot[q], rows[q]) for q in range(6))
+    picked = v.env_method("baseline_actions", indices=[4, 1])
+    assert np.array_equal(picked[0], rows[4]) and np.array_equal(picked[1], rows[1])
+    assert v.get_attr("n_robots", indices=[0, 5]) == [3, 3]
+    v.set_attr("curriculum_level", 2)  # a free attribute, shared by every slot
+    v.set_attr("curriculum_level", 3, indices=list(range(6)))
+    assert v.get_attr("curriculum_level") == [3] * 6
+    with pytest.raises(AttributeError, match="FormationVecEnv has no method 'nope'"):
+        v.env_method("nope")
+    c = FormationVecEnv("paper_set1", n_envs=2, centralised=np.bool_(True))
+    assert c.centralised is True and c.num_envs == 2
+
+
+def test_sb3_vecenv_refuses_bool_and_string_actions_before_stepping():
+    from vs_formation_env.sb3_vec_env import FormationVecEnv
+
+    v = FormationVecEnv("paper_set1", n_envs=2)
+    v.reset()
+    for bad in (np.ones((6, 2), dtype=bool), np.full((6, 2), "0.1"), [[True, 0]] * 6):
+        with pytest.raises(ValueError, match="actions must be an array of numbers of shape \\(6, 2\\)"):
+            v.step(bad)
+    assert (v.core.sim.steps == 0).all()
+
+
+def test_the_aec_form_follows_pettingzoos_dead_agent_rule(caplog):
+    """step(None) retires a done agent and is refused for a live one; a done agent's only action is
+    None; a refused action is not kept; a step after every agent is done is PettingZoo's warned no-op."""
+    e = vfe.env("paper_set1", max_steps=1)
+    e.reset(seed=0)
+    with pytest.raises(ValueError, match="step\\(None\\) is for a terminated or truncated agent only"):
+        e.step(None)
+    with pytest.raises(ValueError, match="action of robot_0 must be finite"):
+        e.step(np.array([np.nan, 0.0]))
+    assert e.agent_selection == "robot_0"
+    for _ in e.possible_agents:  # one cycle: max_steps=1 truncates every agent
+        e.step(np.array([0.1, 0.0]))
+    assert all(e.truncations.values()) and e.agents == e.possible_agents
+    with pytest.raises(ValueError, match="robot_0 is done \\(terminated or truncated\\): its only action is None"):
+        e.step(np.zeros(2))
+    assert e.agents == e.possible_agents
+    for _ in e.possible_agents:
+        e.step(None)
+    assert e.agents == []
+    with caplog.at_level("WARNING"):
+        assert e.step(np.zeros(2)) is None
+    assert "step() called after all agents are terminated or truncated" in caplog.text
+    assert e.agents == []
+
+
+def test_max_episode_steps_is_the_limit_of_the_episode_in_force():
+    """The Gymnasium env's max_episode_steps: the scenario's step limit, the episode's own for a
+    source that draws a new field (with a new path length) at every reset, None before the first."""
+    from vs_formation_env.gym_env import FormationGymEnv
+
+    fixed = FormationGymEnv("paper_set1")
+    sc = vfe.get_scenario("paper_set1")
+    assert fixed.max_episode_steps == int(np.ceil(sc.episode_time_limit / sc.dt - 1e-9))
+    suite = FormationGymEnv("random_medium_train")
+    assert suite.max_episode_steps is None
+    limits = []
+    for seed in (0, 1):
+        suite.reset(seed=seed)
+        s = suite.core.sim.scenarios[0]
+        limits.append(suite.max_episode_steps)
+        assert limits[-1] == int(np.ceil(s.episode_time_limit / s.dt - 1e-9))
+    assert limits[0] != limits[1]
+    assert FormationGymEnv("random_medium_train", max_steps=50).max_episode_steps == 50
+    assert FormationGymEnv("paper_set1", max_cycles=40).max_episode_steps == 40
+    with pytest.raises(ValueError, match="give max_steps or max_cycles \\(its other name\\), not both"):
+        FormationGymEnv("paper_set1", max_cycles=40, max_steps=50)

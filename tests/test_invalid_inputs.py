@@ -12,6 +12,8 @@ import pytest
 import vs_formation_env as vfe
 from baselines.evaluate import main as evaluate_main
 from vs_formation_env import paths
+from vs_formation_env.gym_vector_env import FormationVectorEnv
+from vs_formation_env.sb3_vec_env import FormationVecEnv
 from vs_formation_env.scenarios import load_toml
 
 TABLE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "INVALID_INPUTS.md"
@@ -70,7 +72,7 @@ def test_row(number, surface, text, message, tmp_path, capsys, monkeypatch):
             paths.make_path(value)
     elif surface == "toml":
         f = tmp_path / "bad.toml"
-        f.write_text(value)
+        f.write_text(value if isinstance(value, str) else "".join(text * times for text, times in value))
         with pytest.raises(ValueError) as exc:
             load_toml(f)
     elif surface == "scenario":
@@ -85,7 +87,7 @@ def test_row(number, surface, text, message, tmp_path, capsys, monkeypatch):
             if surface == "env.reset":
                 e.reset(**value)
             else:
-                e.step({k: np.array(v, dtype=float) for k, v in value.items()})
+                e.step(value)  # as JSON gives it: lists, bools and strings kept
         a, b = e.step(GOOD_STEP), clean.step(GOOD_STEP)
         np.testing.assert_array_equal(a[0]["robot_0"], b[0]["robot_0"])
         assert a[1] == b[1]
@@ -94,8 +96,40 @@ def test_row(number, surface, text, message, tmp_path, capsys, monkeypatch):
         g.reset(seed=0)
         before = g.unwrapped.core.sim.pose.copy()
         with pytest.raises(ValueError) as exc:
-            g.step(np.array(value, dtype=float))
+            g.step(value)  # as JSON gives it: bools and strings kept
         np.testing.assert_array_equal(g.unwrapped.core.sim.pose, before)
+    elif surface == "aec.step":
+        e, clean = vfe.env("paper_set1"), vfe.env("paper_set1")
+        for x in (e, clean):
+            x.reset(seed=0)
+        with pytest.raises(ValueError) as exc:
+            e.step(value)
+        assert e.agent_selection == clean.agent_selection == "robot_0"
+        for x in (e, clean):  # a whole cycle: the refused action was not kept
+            for _ in x.possible_agents:
+                x.step(np.array([0.2, 0.1]))
+        np.testing.assert_array_equal(e.observe("robot_0"), clean.observe("robot_0"))
+        assert e.rewards == clean.rewards
+    elif surface == "vecenv":
+        with pytest.raises(ValueError) as exc:
+            FormationVecEnv("paper_set1", n_envs=2, **value)
+    elif surface == "vecenv.set_attr":
+        v = FormationVecEnv("paper_set1", n_envs=2)
+        v.reset()
+        before = dict(vars(v))
+        with pytest.raises(ValueError) as exc:
+            v.set_attr(*value)
+        assert vars(v).keys() == before.keys() and all(vars(v)[k] is x for k, x in before.items())
+    elif surface == "vector.reset":
+        envs, clean = FormationVectorEnv(2, "paper_set1"), FormationVectorEnv(2, "paper_set1")
+        for x in (envs, clean):
+            x.reset(seed=0)
+            x.step(np.full((2, 6), 0.3))
+        with pytest.raises(ValueError) as exc:
+            envs.reset(**value)
+        a, b = envs.step(np.full((2, 6), 0.3)), clean.step(np.full((2, 6), 0.3))
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
     elif surface == "sim.step":
         sim = vfe.FormationSim(vfe.get_scenario("paper_set1"))
         rec = sim.reset(seed=0)

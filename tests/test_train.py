@@ -45,7 +45,7 @@ def test_vecenv_spaces_reset_and_step():
     assert all(v.observation_space.contains(o) for o in obs)
     obs, rew, done, infos = v.step(np.zeros((9, 2), dtype=np.float32))
     assert obs.shape == (9, 58) and rew.shape == (9,) and done.shape == (9,) and len(infos) == 9
-    assert v.get_attr("n_robots") == [3] * 9 and v.env_method("baseline_actions", indices=[0])[0].shape == (9, 2)
+    assert v.get_attr("n_robots") == [3] * 9 and v.env_method("baseline_actions", indices=[0])[0].shape == (2,)
     c = FormationVecEnv("paper_set1", n_envs=3, centralised=True)
     assert c.num_envs == 3 and c.reset().shape == (3, 174) and c.action_space.shape == (6,)
 

@@ -120,6 +120,13 @@ def test_reset_mask_resets_only_the_masked_sub_envs():
         (lambda e: e.reset(options={"reset_mask": np.zeros(2, bool)}), "reset_mask must be a bool array"),
         (lambda e: e.reset(options={"mask": 1}), r"reset options \['mask'\] are unknown"),
         (lambda e: e.reset(seed=[1, 2, 3]), "a list of 2 ints"),
+        (lambda e: e.step(np.full((2, 6), "0.1")), "actions must hold real numbers only"),
+        (lambda e: e.step(np.ones((2, 6), dtype=bool)), "actions must hold real numbers only"),
+        (lambda e: e.step([[True] * 6, [0.0] * 6]), "actions must hold real numbers only"),
+        (
+            lambda e: e.reset(options={"poses": np.zeros((2, 3, 3)), "reset_mask": np.array([False, True])}),
+            "reset option 'poses' of env 1 starts the robots in collision: robots 0 and 1 are 0 m apart",
+        ),
     ],
 )
 def test_bad_input_is_a_clear_error_that_changes_nothing(call, match):
@@ -131,7 +138,19 @@ def test_bad_input_is_a_clear_error_that_changes_nothing(call, match):
     assert (env.core.sim.record.t == 0).all()
 
 
+def test_poses_of_the_sub_envs_that_do_not_reset_are_not_checked():
+    env = FormationVectorEnv(2, scenario="paper_set1")
+    env.reset(seed=0)
+    start = vfe.get_scenario("paper_set1").start_positions()
+    poses = np.zeros((2, 3, 3))  # env 0's row puts every robot on one point, but env 0 does not reset
+    poses[1, :, :2] = start + 0.01
+    env.reset(options={"poses": poses, "reset_mask": np.array([False, True])})
+    np.testing.assert_array_equal(env.core.sim.pose[1], poses[1])
+
+
 def test_bad_constructor_arguments():
+    with pytest.raises(ValueError, match="give max_steps or max_episode_steps \\(its other name\\), not both"):
+        FormationVectorEnv(2, max_episode_steps=5, max_steps=6)
     with pytest.raises(ValueError, match="num_envs must be an integer"):
         FormationVectorEnv(0)
     with pytest.raises(ValueError, match="autoreset_mode must be one of"):

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import wrappers
-from pettingzoo.utils.conversions import parallel_to_aec
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 
-from .config import Scenario, all_finite
+from .checks import reals_only
+from .config import Scenario, all_finite, shown
 from .faces import RESET_OPTIONS as RESET_OPTIONS  # reset()'s keys, named here as before
 from .faces import SingleEnvFace
 from .info import OUTCOME_INFO_KEYS
@@ -111,12 +110,13 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
     def scenario(self) -> Scenario:
         return self.core.sim.scenarios[0]
 
-    @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo expects
     def observation_space(self, agent):
+        """The observation space of ``agent``: one object, the same at every call, as PettingZoo
+        expects (and no cache that would keep the env alive)."""
         return self._obs_space
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent):
+        """The action space of ``agent``: one object, the same at every call."""
         return self._act_space
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
@@ -165,26 +165,34 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
             raise ValueError(
                 f"actions must name exactly the live agents {self.agents}; missing {missing}, unknown {unknown}"
             )
-        try:
-            out = np.array([actions[a] for a in self.agents], dtype=np.float64)
-        except (ValueError, TypeError):
-            out = None
-        if out is None or out.shape != (len(self.agents), 2):
-            for a in self.agents:
-                shape = np.shape(actions[a])
-                if shape != (2,):
-                    raise ValueError(f"action of {a} must have shape (2,), got {shape}")
-            for a in self.agents:  # the shapes are right, so some action is not numbers
-                try:
-                    np.asarray(actions[a], dtype=np.float64)
-                except (ValueError, TypeError):
-                    raise ValueError(f"action of {a} must be 2 numbers, got {actions[a]!r}") from None
-            if out is None:
-                raise ValueError("actions must be 2 numbers per agent")
-        if not all_finite(out):
-            bad = [a for i, a in enumerate(self.agents) if not np.isfinite(out[i]).all()]
-            raise ValueError(f"action of {bad[0]} must be finite, got {out[self.agents.index(bad[0])].tolist()}")
+        values = [actions[a] for a in self.agents]
+        out = None
+        if all(map(reals_only, values)):
+            try:
+                out = np.array(values, dtype=np.float64)
+            except (ValueError, TypeError, OverflowError):
+                out = None
+        if out is None or out.shape != (len(self.agents), 2) or not all_finite(out):
+            for a, v in zip(self.agents, values, strict=True):
+                self.check_action(a, v)  # raises for the first agent whose action is bad
+            raise ValueError("actions must be 2 finite numbers per agent")  # not reached
         return out
+
+    def check_action(self, agent: str, action) -> np.ndarray:
+        """``action`` of ``agent`` as a finite float64 ``(2,)`` array in the action space's units,
+        or a ValueError naming the agent and what is wrong: not 2 real numbers (a bool or a string is
+        not one), a wrong shape, a NaN or an infinity. Nothing changes either way."""
+        try:
+            a = np.asarray(action, dtype=np.float64) if reals_only(action) else None
+        except (ValueError, TypeError, OverflowError):
+            a = None
+        if a is None:
+            raise ValueError(f"action of {agent} must be 2 numbers, got {shown(action)}")
+        if a.shape != (2,):
+            raise ValueError(f"action of {agent} must have shape (2,), got {a.shape}")
+        if not all_finite(a):
+            raise ValueError(f"action of {agent} must be finite, got {a.tolist()}")
+        return a
 
     def _obs_dict(self):
         return dict(zip(self.possible_agents, self.core.observations()[0], strict=True))
@@ -225,6 +233,8 @@ class FormationParallelEnv(SingleEnvFace, ParallelEnv):
 
     def baseline_actions(self) -> dict:
         """The scripted C1 action for each live agent at the current state (physical units)."""
+        if self.core.sim.record is None:
+            raise RuntimeError("baseline_actions() called before reset(): reset the env first")
         return {a: self.core.base[0, i].copy() for i, a in enumerate(self.agents)}
 
     @property
@@ -245,10 +255,37 @@ def parallel_env(scenario="paper_set1", render_mode=None, **overrides) -> Format
     return FormationParallelEnv(scenario, render_mode=render_mode, **overrides)
 
 
+class FormationAECEnv(parallel_to_aec_wrapper):
+    """The AEC form of :class:`FormationParallelEnv`: PettingZoo's ``parallel_to_aec``, with its
+    dead-agent rule enforced and each action checked when it is given.
+
+    ``step(None)`` is for a terminated or truncated agent only (it retires the agent, PettingZoo's
+    ``_was_dead_step``), and such an agent's only action is None; a live agent's action must be 2
+    finite numbers (:meth:`FormationParallelEnv.check_action`). A refused action raises ValueError
+    and is not stored: the env is as before, and the same agent is still to act."""
+
+    def step(self, action) -> None:
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            if action is not None:
+                raise ValueError(
+                    f"{agent} is done (terminated or truncated): its only action is None, which retires "
+                    f"it; got {shown(action)}"
+                )
+        elif action is None:
+            raise ValueError(
+                f"step(None) is for a terminated or truncated agent only; {agent} is live: give its action, 2 numbers"
+            )
+        else:
+            action = self.env.check_action(agent, action)
+        super().step(action)
+
+
 def env(scenario="paper_set1", render_mode=None, **overrides):
-    """The AEC form: ``parallel_to_aec`` with order enforcement. Out-of-range finite actions are
-    clipped by the env itself, silently, exactly as in the parallel form."""
-    return wrappers.OrderEnforcingWrapper(parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides)))
+    """The AEC form (:class:`FormationAECEnv`) with PettingZoo's order enforcement. Out-of-range
+    finite actions are clipped by the env itself, silently, exactly as in the parallel form. A
+    ``step`` after every agent is done is PettingZoo's no-op with its warning (``reset()`` first)."""
+    return wrappers.OrderEnforcingWrapper(FormationAECEnv(parallel_env(scenario, render_mode=render_mode, **overrides)))
 
 
 raw_env = parallel_env

@@ -22,16 +22,19 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .config import Scenario, check_choice, check_int
+from .config import Scenario, check_choice, check_int, real_array, start_collision
 from .record import StepRecord
 from .render import DrawsFrames
 from .scenarios import get_scenario_source
 from .task import EnvOptions, FormationCore, Snapshot, check_snapshot, fit_of, split_overrides
 
 #: Keys of ``reset(options=...)`` of the single-env faces: ``poses``, an ``(N, 3)`` array of start
-#: poses (x, y, theta); ``snapshot``, a ``FormationParallelEnv.snapshot()`` to start from (its
-#: scenario, poses, path parameter, clock and C1's memory; the episode goes on from there).
+#: poses (x, y, theta), clear of every collision; ``snapshot``, a ``FormationParallelEnv.snapshot()``
+#: to start from (its scenario, poses, path parameter, clock and C1's memory; the episode goes on
+#: from there).
 RESET_OPTIONS = ("poses", "snapshot")
+#: ``reset()``'s own arguments, refused as option keys (they would be ignored there).
+RESET_ARGUMENTS = ("seed",)
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,7 @@ def build_face(
     render_mode: str | None,
     render_modes,
     max_steps: int | None = None,
+    max_steps_name: str = "max_cycles",
 ) -> FaceParts:
     """The constructor recipe of every face.
 
@@ -92,18 +96,46 @@ def build_face(
     :param overrides: the face's keyword overrides: scenario fields and :class:`EnvOptions` fields
         (an unknown name is an error naming the valid ones). Not changed.
     :param render_mode: ``None`` or one of ``render_modes``, the modes the face draws in.
-    :param max_steps: the face's own name for the ``max_steps`` option (``pettingzoo.make``'s
-        ``max_cycles``, ``make_vec``'s ``max_episode_steps``); an explicit ``max_steps`` wins.
+    :param max_steps: the value of the face's own name for the ``max_steps`` option
+        (``pettingzoo.make``'s ``max_cycles``, ``make_vec``'s ``max_episode_steps``);
+        ``max_steps_name`` is that name. Giving both names is an error: one would be ignored.
     """
     if render_mode is not None:
         check_choice("render_mode", render_mode, tuple(render_modes))
     overrides = dict(overrides)
     if max_steps is not None:
-        overrides.setdefault("max_steps", max_steps)
+        if "max_steps" in overrides:
+            raise ValueError(
+                f"give max_steps or {max_steps_name} (its other name), not both: got max_steps="
+                f"{overrides['max_steps']!r} and {max_steps_name}={max_steps!r}"
+            )
+        overrides["max_steps"] = max_steps
     scenario_kw, option_kw = split_overrides(overrides)
     options = EnvOptions(**option_kw)
     source = get_scenario_source(scenario, **scenario_kw)
     return FaceParts(options, source, FormationCore(source, n_envs, options))
+
+
+def check_start_poses(poses, parts: FaceParts, shape: tuple, env_ids=None) -> np.ndarray:
+    """The reset option ``poses`` of a face, start poses ``(x, y, theta)`` of ``shape`` (``(N, 3)``
+    or ``(B, N, 3)``, of which the rows ``env_ids`` start, default all), as a float64 array; a
+    ValueError when an entry is not a real number or when the poses put robots in collision
+    (:func:`~vs_formation_env.config.start_collision`: two robots within each other's collision
+    distance, or a robot within an obstacle's, at ``t = 0``). The obstacles are those of the face's
+    scenario; a source that draws a new field at each reset (not drawn yet) has the robots checked
+    against each other only. A wrong shape or a NaN is left to the simulator's check, which names
+    the shape."""
+    poses = real_array("reset option 'poses'", poses)
+    if poses.shape == shape and np.isfinite(poses).all():
+        fixed = isinstance(parts.source, Scenario)
+        sc = parts.source if fixed else parts.scenario  # the shared limits of any field drawn
+        rows = poses.reshape(-1, *shape[-2:])
+        for b in range(len(rows)) if env_ids is None else env_ids:
+            hit = start_collision(sc, rows[b, :, :2], obstacles=fixed)
+            if hit is not None:
+                where = f" of env {b}" if len(shape) == 3 else ""
+                raise ValueError(f"reset option 'poses'{where} starts the robots in collision: {hit}")
+    return poses
 
 
 def check_render_envs(render_envs, n_envs: int) -> tuple[int, ...]:
@@ -126,8 +158,10 @@ class SingleEnvFace(DrawsFrames):
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
             max_steps=max_steps,
+            max_steps_name="max_cycles",
         )
         self.options, self.core, self.render_mode = parts.options, parts.core, render_mode
+        self._parts = parts  # its source and first scenario, against which reset's poses are checked
         self._fit = parts.fit  # what a snapshot's scenario must share with this env's spaces
         self._done = True
         return parts
@@ -139,17 +173,22 @@ class SingleEnvFace(DrawsFrames):
         if options is not None:
             if not isinstance(options, dict):
                 raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
-            unknown = sorted(set(options) - set(RESET_OPTIONS))
+            misplaced = [k for k in RESET_ARGUMENTS if k in options]
+            if misplaced:
+                raise ValueError(
+                    f"reset option {misplaced[0]!r} is not an option: pass it as reset({misplaced[0]}=...); "
+                    f"the options are {list(RESET_OPTIONS)}"
+                )
+            unknown = sorted(map(str, set(options) - set(RESET_OPTIONS)))
             if unknown:  # PettingZoo's own API test passes an arbitrary key, so this warns
                 import gymnasium
 
                 gymnasium.logger.warn(f"reset options {unknown} are ignored; valid: {list(RESET_OPTIONS)}")
-            poses = options.get("poses")
-            if poses is not None:
-                poses = np.asarray(poses, dtype=np.float64)[None]
-            snapshot = options.get("snapshot")
+            poses, snapshot = options.get("poses"), options.get("snapshot")
             if snapshot is not None and poses is not None:
                 raise ValueError("reset options 'poses' and 'snapshot' exclude each other: a snapshot holds the poses")
+            if poses is not None:
+                poses = check_start_poses(poses, self._parts, (self.core.sim.n_robots, 3))[None]
         if snapshot is not None:
             if not isinstance(snapshot, Snapshot):
                 raise ValueError(

@@ -10,7 +10,8 @@ from __future__ import annotations
 import gymnasium
 import numpy as np
 
-from .config import all_finite
+from .checks import reals_only
+from .config import Scenario, all_finite, shown
 from .faces import SingleEnvFace
 
 
@@ -39,7 +40,8 @@ class FormationGymEnv(SingleEnvFace, gymnasium.Env):
     As the ParallelEnv: termination on collision, truncation after the settle
     time at the path's end or at the time limit (the env truncates itself, so
     its registration sets no ``max_episode_steps``; ``env.unwrapped.max_episode_steps``
-    tells the limit in force).
+    tells the limit of the episode in force: a source that draws a new field at each reset has a
+    limit per field, so before the first reset it is None there, unless ``max_steps`` fixes it).
 
     ## Version History
     * v0: initial release.
@@ -59,7 +61,17 @@ class FormationGymEnv(SingleEnvFace, gymnasium.Env):
         n = self.core.sim.n_robots
         self.observation_space = parts.observation_space(n)
         self.action_space = parts.normalised_action_space(n)
-        self.max_episode_steps = self.core.clock.step_limit_for(parts.scenario)
+
+    @property
+    def max_episode_steps(self) -> int | None:
+        """The step at which the episode in force is truncated at the latest: ``max_steps``, else the
+        time limit of its scenario over ``dt``. Before the first reset, that of the scenario the
+        env starts with, or None for a source that draws a new field (and limit) at every reset."""
+        if self.core.sim.record is not None:
+            return int(self.core.clock.step_limit[0])
+        if self.options.max_steps is None and not isinstance(self._parts.source, Scenario):
+            return None
+        return self.core.clock.step_limit_for(self._parts.scenario)
 
     def _observation(self) -> np.ndarray:
         return self.core.observations()[0].ravel()
@@ -75,9 +87,11 @@ class FormationGymEnv(SingleEnvFace, gymnasium.Env):
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
         n = self.core.sim.n_robots
         try:
-            a = np.asarray(action, dtype=np.float64)
-        except (ValueError, TypeError):
-            raise ValueError(f"action must be an array of {2 * n} numbers, got {action!r}") from None
+            a = np.asarray(action, dtype=np.float64) if reals_only(action) else None
+        except (ValueError, TypeError, OverflowError):
+            a = None
+        if a is None:
+            raise ValueError(f"action must be an array of {2 * n} numbers, got {shown(action)}")
         if a.shape != (2 * n,):
             raise ValueError(f"action must have shape ({2 * n},), got {a.shape}")
         if not all_finite(a):

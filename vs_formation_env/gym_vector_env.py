@@ -34,12 +34,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from .config import check_choice, check_int
-from .faces import build_face, check_render_envs
+from .config import check_choice, check_int, real_array
+from .faces import RESET_ARGUMENTS, build_face, check_render_envs, check_start_poses
 from .metrics import METRIC_NAMES, TRAJECTORY_HASH, EpisodeMetrics
 from .render import DrawsFrames
 
 _MODES = {m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}
+#: Keys of ``reset(options=...)`` (see :meth:`FormationVectorEnv.reset`).
+VECTOR_RESET_OPTIONS = ["reset_mask", "poses"]
 
 
 class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
@@ -78,7 +80,9 @@ class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
             render_mode=render_mode,
             render_modes=self.metadata["render_modes"],
             max_steps=max_episode_steps,
+            max_steps_name="max_episode_steps",
         )
+        self._parts = parts  # its source and first scenario, against which reset's poses are checked
         self.options, self.core = parts.options, parts.core
         self.num_envs, self.n_robots = num_envs, self.core.sim.n_robots
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
@@ -121,10 +125,18 @@ class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
         ``seed``: ``None`` (each sub-env's generator goes on), an int (sub-env ``b`` gets
         ``seed + b``) or a list of B ints. ``options["poses"]``: ``(B, N, 3)`` start poses (the reset ones' rows).
         """
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
         options = dict(options or {})
-        unknown = sorted(set(options) - {"reset_mask", "poses"})
+        for k in RESET_ARGUMENTS:
+            if k in options:
+                raise ValueError(
+                    f"reset option {k!r} is not an option: pass it as reset({k}=...); "
+                    f"the options are {VECTOR_RESET_OPTIONS}"
+                )
+        unknown = sorted(map(str, set(options) - set(VECTOR_RESET_OPTIONS)))
         if unknown:
-            raise ValueError(f"reset options {unknown} are unknown; valid: ['reset_mask', 'poses']")
+            raise ValueError(f"reset options {unknown} are unknown; valid: {VECTOR_RESET_OPTIONS}")
         if isinstance(seed, (list, tuple, np.ndarray)) and len(seed) != self.num_envs:
             raise ValueError(f"seed must be None, an int or a list of {self.num_envs} ints, got {len(seed)} seeds")
         mask = options.get("reset_mask")
@@ -135,7 +147,7 @@ class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
         ids = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         poses = options.get("poses")
         if poses is not None:
-            poses = np.asarray(poses, dtype=np.float64)
+            poses = check_start_poses(poses, self._parts, (self.num_envs, self.n_robots, 3), ids.tolist())
             if poses.shape[:1] != (self.num_envs,):
                 raise ValueError(f"poses must have shape ({self.num_envs}, {self.n_robots}, 3), got {poses.shape}")
             poses = poses[ids]
@@ -153,7 +165,7 @@ class FormationVectorEnv(DrawsFrames, gymnasium.vector.VectorEnv):
         if not self._started:
             raise RuntimeError("reset() the vector env before stepping it")
         B, N = self.num_envs, self.n_robots
-        a = np.asarray(actions, dtype=np.float64)
+        a = real_array("actions", actions)
         if a.shape != (B, 2 * N):
             raise ValueError(f"actions must have shape ({B}, {2 * N}), got {a.shape}; nothing was stepped")
         if not np.isfinite(a).all():

@@ -36,13 +36,16 @@ def obstacle_trail(o, t0: float, t1: float) -> np.ndarray:
     return np.array([obstacle_state(o.x, o.y, o.vx, o.vy, o.ax, o.ay, o.omega, o.phase, t)[:2] for t in times])
 
 
-def _pyplot(backend: str | None = None):
+def _require_matplotlib() -> None:
+    """Check that matplotlib is installed (imported only here, only when rendering)."""
     try:
-        import matplotlib
+        import matplotlib  # noqa: F401
     except ImportError:
         raise ImportError('rendering needs matplotlib: pip install -e ".[plot]"') from None
-    if backend is not None:
-        matplotlib.use(backend)
+
+
+def _pyplot():
+    _require_matplotlib()
     import matplotlib.pyplot as plt
 
     return plt
@@ -50,14 +53,27 @@ def _pyplot(backend: str | None = None):
 
 class Renderer:
     """Draws env ``b`` of a simulator; ``mode`` is ``"rgb_array"`` or ``"human"``. The camera is fixed
-    on each scenario's ``bounds``."""
+    on each scenario's ``bounds``.
+
+    An ``rgb_array`` renderer draws on a figure of its own with the Agg canvas, outside pyplot: it
+    neither switches the user's matplotlib backend nor stays in pyplot's list of open figures (so a
+    dropped env's figure is freed with it). ``human`` draws in a pyplot window."""
 
     def __init__(self, mode: str = "rgb_array", size_px: int = 480):
         self.mode = mode
-        plt = _pyplot(None if mode == "human" else "Agg")
-        self.plt = plt
         dpi = 80
-        self.fig = plt.figure(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
+        size = (size_px / dpi, size_px / dpi)
+        if mode == "human":
+            self.plt = _pyplot()
+            self.fig = self.plt.figure(figsize=size, dpi=dpi)
+        else:
+            _require_matplotlib()
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            self.plt = None
+            self.fig = Figure(figsize=size, dpi=dpi)
+            FigureCanvasAgg(self.fig)
         self.ax = self.fig.add_axes([0.0, 0.0, 1.0, 1.0])
         self._scenario = None  # the scenario whose path points and bounds are cached below
 
@@ -177,7 +193,8 @@ class Renderer:
         )
 
     def close(self):
-        self.plt.close(self.fig)
+        if self.plt is not None:
+            self.plt.close(self.fig)
 
 
 class DrawsFrames:
@@ -188,7 +205,10 @@ class DrawsFrames:
     _renderer = None
 
     def frames(self, envs) -> list:
-        """Frames of the envs ``envs`` of the core's simulator."""
+        """Frames of the envs ``envs`` of the core's simulator; a RuntimeError before the first reset
+        (there is no state to draw yet)."""
+        if self.core.sim.record is None:
+            raise RuntimeError("render() called before reset(): reset the env first, there is nothing to draw yet")
         if self._renderer is None:
             self._renderer = Renderer(self.render_mode)
         return [self._renderer.draw(self.core.sim, self.core.c1.reference, b) for b in envs]

@@ -14,6 +14,12 @@ episode was cut by the clock, not ended by a collision), ``formation`` (the
 run's metrics, :mod:`vs_formation_env.metrics`), and env ``b`` is reset at
 once: the returned observation is the new episode's first. ``seed(k)``
 seeds the next reset: env ``b`` gets the seed of its first slot.
+
+There are no sub-envs: ``get_attr``, ``set_attr`` and ``env_method`` reach this VecEnv itself,
+whose attributes every slot shares. ``env_method`` of a method with a row per slot
+(:data:`PER_SLOT_METHODS`, e.g. ``baseline_actions``) gives each slot its own row; ``set_attr``
+refuses ``indices`` that leave out a slot (it cannot set a value for some slots only) and the
+attributes fixed when the VecEnv is made (:data:`FIXED_ATTRIBUTES`).
 """
 
 from __future__ import annotations
@@ -27,11 +33,30 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised only without the train extra
     raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install -e ".[train]"') from exc
 
-from .config import check_int, check_number
+from .checks import reals_only, shown
+from .config import check_bool, check_int, check_number
 from .faces import build_face, check_render_envs
 from .metrics import EpisodeMetrics
 from .render import DrawsFrames
 from .task import check_snapshot
+
+#: Methods whose result has one row per slot: ``env_method`` gives each slot its own row.
+PER_SLOT_METHODS = ("baseline_actions",)
+#: Attributes fixed when the VecEnv is made (the task, the layout of the slots, the spaces): ``set_attr``
+#: refuses them, as changing one would leave the simulator, the spaces and the slots disagreeing.
+FIXED_ATTRIBUTES = (
+    "action_space",
+    "centralised",
+    "core",
+    "metrics",
+    "n_formations",
+    "n_robots",
+    "num_envs",
+    "observation_space",
+    "options",
+    "render_envs",
+    "render_mode",
+)
 
 
 class FormationVecEnv(DrawsFrames, VecEnv):
@@ -54,10 +79,11 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         render_envs: tuple[int, ...] = (0,),
         **overrides,
     ):
+        centralised = check_bool("centralised", centralised)
         parts = build_face(scenario, n_envs, overrides, render_mode=render_mode, render_modes=("rgb_array",))
         self.options, self.core = parts.options, parts.core
         self.n_formations, self.n_robots = self.core.sim.n_envs, self.core.sim.n_robots
-        self.centralised = bool(centralised)
+        self.centralised = centralised
         self._fit = parts.fit  # what a start_from snapshot's scenario must share with the spaces
         per = 1 if not centralised else self.n_robots
         slots = self.n_formations * (1 if centralised else self.n_robots)
@@ -132,7 +158,9 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         want = (self.num_envs, *self.action_space.shape)
         try:
             a = np.asarray(self._actions, dtype=np.float64)
-        except (TypeError, ValueError):
+            if not reals_only(self._actions):  # numpy would read True and '1' as 1.0
+                raise TypeError
+        except (TypeError, ValueError, OverflowError):
             raise ValueError(f"actions must be an array of numbers of shape {want}; nothing was stepped") from None
         if a.shape != want:  # a transposed or flat array of the same size would scramble the robots
             raise ValueError(f"actions must have shape {want}, got {a.shape}; nothing was stepped")
@@ -172,22 +200,52 @@ class FormationVecEnv(DrawsFrames, VecEnv):
         return [] if self.render_mode is None else self.frames(self.render_envs)
 
     def baseline_actions(self) -> np.ndarray:
-        """C1's actions for the current state, in the normalised action space of the slots."""
+        """C1's actions for the current state, in the normalised action space of the slots:
+        ``(num_envs, 2)`` (``(num_envs, 2N)`` centralised), slot ``q``'s in row ``q``."""
+        if not self._started:
+            raise RuntimeError("baseline_actions() called before reset(): reset the VecEnv first")
         lim = self.core.limits()
         if self.options.action_mode == "residual":
             return np.zeros((self.num_envs, self.action_space.shape[0]), dtype=np.float32)
         return self._to_slots(np.clip(self.core.base / lim, -1, 1)).astype(np.float32)
 
     # attributes and methods are those of this VecEnv itself: there are no sub-envs
+    def _slots(self, indices) -> list[int]:
+        """``indices`` (None, an int or a list of them, as SB3 takes them) as slot numbers in
+        ``[0, num_envs)``, or a ValueError."""
+        return [check_int("indices", q, low=0, high=self.num_envs - 1) for q in self._get_indices(indices)]
+
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+        value = getattr(self, attr_name)
+        return [value for _ in self._slots(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set ``attr_name`` of this VecEnv, shared by every slot: ``indices`` must be None or name
+        every slot, and an attribute of :data:`FIXED_ATTRIBUTES` is refused (make a new VecEnv)."""
+        if attr_name in FIXED_ATTRIBUTES:
+            raise ValueError(
+                f"set_attr: {attr_name!r} is fixed when the VecEnv is made (the task, the slots, the spaces); "
+                f"make a new FormationVecEnv with it instead"
+            )
+        slots = self._slots(indices)
+        if indices is not None and sorted(set(slots)) != list(range(self.num_envs)):
+            raise ValueError(
+                f"set_attr: indices {shown(indices)} leave out slots, but this VecEnv is one batched "
+                f"simulator whose attributes every slot shares; set {attr_name!r} without indices"
+            )
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
-        result = getattr(self, method_name)(*method_args, **method_kwargs)  # once: there is one batched env
-        return [result for _ in self._get_indices(indices)]
+        """Call ``method_name`` of this VecEnv once (there is one batched env) and give each slot of
+        ``indices`` its result: its own row for :data:`PER_SLOT_METHODS`, else the whole result."""
+        slots = self._slots(indices)
+        method = getattr(self, method_name, None)
+        if not callable(method):
+            raise AttributeError(f"FormationVecEnv has no method {method_name!r}")
+        result = method(*method_args, **method_kwargs)
+        if method_name in PER_SLOT_METHODS:
+            return [result[q] for q in slots]
+        return [result for _ in slots]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
+        return [False for _ in self._slots(indices)]
