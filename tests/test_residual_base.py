@@ -107,3 +107,66 @@ def test_a_models_unreadable_config_is_one_line_naming_the_file(tmp_path, text, 
     err = capsys.readouterr().err
     assert "model.config.json" in err and err.count("\n") == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_a_snapshot_of_an_escape_based_env_goes_on_bit_for_bit_with_its_detour_sides():
+    from vs_formation_env.task import EnvOptions, FormationCore
+
+    sc = _field()
+    options = EnvOptions(action_mode="residual", residual_base="c1_escape")
+    a = FormationCore(sc, 1, options)
+    a.reset(seed=0)
+    zero = np.zeros((1, len(sc.offsets), 2))
+    for _ in range(STEPS):  # into the field, until the escape has started a detour
+        a.act(zero)
+        if a.c1.side.any():
+            break
+    assert a.c1.side.any()
+    snap = a.snapshot(0)
+    assert len(snap.c1) == 5
+    b = FormationCore(sc, 1, options)
+    b.reset(seed=0)
+    b.restore([snap])
+    np.testing.assert_array_equal(b.c1.side, a.c1.side)
+    for _ in range(300):
+        ra, rb = a.act(zero)[0], b.act(zero)[0]
+        np.testing.assert_array_equal(ra.pose, rb.pose)
+    # the same snapshot starts a C1-based env (C1 keeps no detour), and a C1 one an escape-based env
+    c = FormationCore(sc, 1, EnvOptions(action_mode="residual"))
+    c.reset(seed=0)
+    c.restore([snap])
+    b.restore([c.snapshot(0)])
+    assert not b.c1.side.any()
+    bad = type(snap)(snap.sim, (*snap.c1[:4], np.full(len(snap.c1[4]), 2)), snap.reached_at)
+    with pytest.raises(ValueError, match=r"snapshot.c1 side .* in \{-1, 0, 1\}"):
+        b.restore([bad])
+
+
+def test_checkpoints_are_selected_against_the_base_the_residual_corrects(tmp_path):
+    def evaluation(steps, f_obj, unfinished):
+        folder = tmp_path / "eval" / f"step_{steps}"
+        folder.mkdir(parents=True)
+        comps = [
+            {
+                "policy": "model",
+                "baseline": base,
+                "collision_runs": {"policy": 0, "baseline": 0},
+                "unfinished_runs": {"policy": unfinished, "baseline": base_unfinished},
+                "metrics": {"f_obj_integral": {"mean": f_obj, "baseline_mean": base_f, "ratio_of_means": 0.0}},
+            }
+            for base, base_f, base_unfinished in (("c1", 160.0, 14), ("c1_escape", 22.0, 2))
+        ]
+        train = {"residual_base": "c1_escape"}
+        results = {"config": {"model_steps": steps, "train": train}, "comparisons": comps}
+        (folder / "results.json").write_text(json.dumps(results))
+        (folder / "model.zip").write_bytes(b"weights")
+
+    evaluation(100, 15.0, 5)  # the lowest mean, and fewer unfinished runs than C1, but more than the base's 2
+    evaluation(200, 18.0, 1)
+    args = residual_ppo.Args(out=str(tmp_path), residual_base="c1_escape", eval_seeds=10)
+    sel = residual_ppo.select_model(args, 200)
+    assert sel["chosen_steps"] == 200
+    assert [(c["base"], c["base_unfinished_runs"], c["passes"]) for c in sel["candidates"]] == [
+        ("c1_escape", 2, False),
+        ("c1_escape", 2, True),
+    ]

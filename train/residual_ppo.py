@@ -592,7 +592,7 @@ def validation_verdict(results: dict) -> dict:
     integral, its collision and unfinished runs against its base controller's (``--residual-base``:
     C1 or ``c1_escape``) on the same seeds, and whether it passes (no collision run, no more
     unfinished runs than the base)."""
-    base = results["config"]["train"].get("residual_base", "c1")  # the controller the residual corrects
+    base = results["config"].get("train", {}).get("residual_base", "c1")  # the controller the residual corrects
     comp = next(c for c in results["comparisons"] if c["policy"] == "model" and c["baseline"] == base)
     f = comp["metrics"]["f_obj_integral"]
     collisions, unfinished = comp["collision_runs"]["policy"], comp["unfinished_runs"]

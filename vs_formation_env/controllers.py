@@ -424,8 +424,9 @@ class C1Policy(_BatchedPolicy):
 
     def restore(self, sim: FormationSim, ids, states) -> None:
         """Give the envs ``ids`` the :meth:`state` s taken with their simulator states, which
-        ``sim`` has just restored: the actions stand for the restored step, as they did when taken."""
-        for b, (ra, active, action, reference) in zip(ids, states, strict=True):
+        ``sim`` has just restored: the actions stand for the restored step, as they did when taken.
+        A state of :class:`C1EscapePolicy` restores its C1 part (C1 keeps no detour)."""
+        for b, (ra, active, action, reference) in zip(ids, [st[:4] for st in states], strict=True):
             self._ra[b], self._active[b], self._action[b], self.reference[b] = ra, active, action, reference
             self._stamp[b] = sim.epochs[b], sim.steps[b]
 
@@ -482,6 +483,16 @@ class C1EscapePolicy(C1Policy):
     def _forget(self, ids) -> None:
         super()._forget(ids)
         self.side[ids] = 0
+
+    def state(self, b: int) -> tuple:
+        """C1's :meth:`~C1Policy.state` of env ``b``, and each robot's detour side after it (a copy)."""
+        return (*super().state(b), self.side[b].copy())
+
+    def restore(self, sim: FormationSim, ids, states) -> None:
+        """:meth:`C1Policy.restore`, with the detour sides (a C1 state without them: no detour)."""
+        super().restore(sim, ids, [st[:4] for st in states])
+        for b, st in zip(ids, states, strict=True):
+            self.side[b] = st[4] if len(st) == 5 else 0
 
     def _compute(self, sim: FormationSim, ids: np.ndarray) -> None:
         super()._compute(sim, ids)

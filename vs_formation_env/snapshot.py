@@ -64,13 +64,20 @@ def check_snapshot(x, n_robots: int, fit: tuple | None = None, *, clock) -> None
     check_state(x.sim, n_robots)
     shapes = ((n_robots, 3), (n_robots,), (n_robots, 2), (n_robots, 5))  # R_a, active, action, reference
     c1 = x.c1
-    if not isinstance(c1, tuple) or len(c1) != 4 or not all(isinstance(v, np.ndarray) for v in c1):
-        raise ValueError("snapshot.c1 must be C1's (R_a, active, action, reference) arrays (C1Policy.state)")
-    for name, v, shape in zip(("R_a", "active", "action", "reference"), c1, shapes, strict=True):
+    if not isinstance(c1, tuple) or len(c1) not in (4, 5) or not all(isinstance(v, np.ndarray) for v in c1):
+        raise ValueError(
+            "snapshot.c1 must be C1's (R_a, active, action, reference) arrays (C1Policy.state), and the "
+            "detour sides after them for c1_escape (C1EscapePolicy.state)"
+        )
+    for name, v, shape in zip(("R_a", "active", "action", "reference"), c1[:4], shapes, strict=True):
         kind = "b" if name == "active" else "f"
         if v.shape != shape or v.dtype.kind != kind or (kind == "f" and not np.isfinite(v).all()):
             what = "a bool" if kind == "b" else "a finite float"
             raise ValueError(f"snapshot.c1 {name} must be {what} array of shape {shape}")
+    if len(c1) == 5 and (c1[4].shape != (n_robots,) or c1[4].dtype.kind != "i" or not np.isin(c1[4], (-1, 0, 1)).all()):
+        raise ValueError(
+            f"snapshot.c1 side (c1_escape's detour sides) must be an int array of shape ({n_robots},) in {{-1, 0, 1}}"
+        )
     r = x.reached_at
     if isinstance(r, bool) or not isinstance(r, (int, float, np.floating)) or not r >= 0.0:  # inf: not yet
         raise ValueError(f"snapshot.reached_at must be a number >= 0 (inf: not yet), got {r!r}")
@@ -105,7 +112,7 @@ def _check_physics(x: Snapshot, clock) -> None:
             f"snapshot.reached_at must be inf (not yet) or in [0, t = {state.t:g}] s, got {x.reached_at!r}"
         )
     reach = position_bound(state.t)
-    ra, _, c1_action, reference = x.c1
+    ra, _, c1_action, reference = x.c1[:4]
     _check_poses("snapshot.sim.pose", state.pose, reach)
     _check_poses("snapshot.c1 R_a", ra, reach)
     _check_poses("snapshot.c1 reference", reference[:, [REF_X, REF_Y, REF_TH]], reach)
