@@ -33,6 +33,7 @@ DOCUMENTED_DEFAULTS = {
         "n_envs": 32,
         "action_mode": "residual",
         "residual_scale": 2.0,
+        "residual_base": "c1",  # added later, with the value the runs before it had
         "centralised": False,
         "dt": 0.01,
         "include_c1_action": True,
@@ -105,6 +106,7 @@ DOCUMENTED_TASK = (
     {
         "action_mode": "residual",
         "residual_scale": 2.0,
+        "residual_base": "c1",
         "terminate_on_collision": True,
         "collision_penalty": 10.0,
         "gamma_cap": 10.0,
