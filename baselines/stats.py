@@ -22,7 +22,7 @@ Over levels (``baselines.suite``), with the ``rliable`` package (Agarwal et al. 
 * :func:`stratified_ci`: rliable's stratified bootstrap, each level's seeds resampled within
   that level, with the percentile interval; levels may hold different numbers of seeds.
 * :func:`column_ci`: the same for a ``(seeds, settings)`` table, one interval per column.
-* :func:`aggregates`: rliable's IQM, median and mean of a suite's scores;
+* :func:`aggregates`: rliable's IQM (:func:`iqm`), median and mean of a suite's scores;
   :func:`paired_improvement` and :func:`unpaired_improvement`: the probability of improvement;
   :func:`profile`: the performance profile (rliable's score distribution).
 """
@@ -172,6 +172,7 @@ def paired_comparison(policy: list, baseline: list) -> dict:
 
 
 # ---- the suite's aggregates over levels (rliable) -------------------------------------------
+@functools.cache
 def _rliable():
     """rliable's ``library`` and ``metrics`` modules, or an ImportError naming the extra."""
     try:
@@ -188,19 +189,20 @@ def _bootstraps() -> tuple[type, type]:
     rliable 1.2's ``StratifiedBootstrap.update_indices`` (and ``StratifiedIndependentBootstrap``'s
     ``_get_indices``) draw with ``np.random.choice``, numpy's global state, whatever
     ``random_state`` they are given: arch stores that generator, rliable never reads it. These
-    subclasses draw the same indices (a run index per cell, each level resampled within itself)
-    from arch's ``generator``, so an interval depends on its seed only and no global state moves.
+    subclasses draw the same kind of indices (a run index per cell, uniform with replacement, each
+    level resampled within itself) from arch's ``generator``, so an interval depends on its seed only
+    and no global state moves.
     """
     library, _ = _rliable()
 
     class Stratified(library.StratifiedBootstrap):
         def update_indices(self):
-            indices = self.generator.choice(self._num_items, self._args_shape, replace=True)
+            indices = self.generator.integers(0, self._num_items, self._args_shape)
             return (indices, *self._strata_indices)
 
     class StratifiedIndependent(library.StratifiedIndependentBootstrap):
         def _get_indices(self, num_runs, array_shape, strata_indices):
-            return (self.generator.choice(num_runs, array_shape, replace=True), *strata_indices)
+            return (self.generator.integers(0, num_runs, array_shape), *strata_indices)
 
     return Stratified, StratifiedIndependent
 
@@ -238,14 +240,12 @@ def column_ci(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(iqm, low, high)`` per column of a ``(seeds, settings)`` table: each column's IQM (rliable's
     25% trimmed mean, taken per column) with rliable's stratified bootstrap, the columns the strata."""
-    from scipy.stats import trim_mean
-
     table = np.asarray(table, dtype=float)
     if table.ndim != 2 or table.shape[0] == 0:
         raise ValueError(f"table must be (seeds, settings) with at least one seed, got shape {table.shape}")
 
     def per_column(x):
-        return trim_mean(x, proportiontocut=0.25, axis=0)
+        return iqm(x, axis=0)
 
     point = per_column(table)
     if table.shape[0] == 1:
@@ -268,8 +268,35 @@ def aggregates(*strata: np.ndarray) -> np.ndarray:
     _, metrics = _rliable()
     flat = np.concatenate([np.ravel(s) for s in strata])
     means = np.array([[float(np.mean(s)) for s in strata]])  # (1 run, K levels): one mean per level
-    own = [metrics.aggregate_iqm(np.ravel(s)) for s in strata]
-    return np.array([metrics.aggregate_iqm(flat), metrics.aggregate_median(means), metrics.aggregate_mean(means), *own])
+    return np.array([iqm(flat), metrics.aggregate_median(means), metrics.aggregate_mean(means), *_iqms(strata)])
+
+
+@functools.cache
+def _trim_mean() -> Callable:
+    """scipy's ``trim_mean`` (what rliable's ``aggregate_iqm`` calls) without the argument-checking
+    wrapper scipy puts around it: the wrapper costs some 0.5 ms a call, ten times the trimmed mean of
+    a hundred values, and a bootstrap calls it thousands of times (tests/test_stats.py checks that
+    the two agree)."""
+    from scipy.stats import trim_mean
+
+    return getattr(trim_mean, "__wrapped__", trim_mean)
+
+
+def iqm(scores, axis=None):
+    """rliable's IQM, ``metrics.aggregate_iqm``: the 25% trimmed mean over every value (``axis``
+    None) or along ``axis``."""
+    return _trim_mean()(np.asarray(scores, dtype=float), 0.25, axis=axis)
+
+
+def _iqms(strata) -> np.ndarray:
+    """Each stratum's IQM, taken in one call per group of strata of one length, as columns."""
+    out = np.empty(len(strata))
+    by_length: dict[int, list[int]] = {}
+    for k, s in enumerate(strata):
+        by_length.setdefault(np.size(s), []).append(k)
+    for ks in by_length.values():
+        out[ks] = iqm(np.column_stack([np.ravel(strata[k]) for k in ks]), axis=0)
+    return out
 
 
 def paired_improvement(x_strata: Sequence, y_strata: Sequence) -> list[np.ndarray]:
@@ -305,12 +332,14 @@ def unpaired_improvement(x_strata: Sequence, y_strata: Sequence) -> float:
 
 def profile(taus: np.ndarray) -> Callable[..., np.ndarray]:
     """The performance profile at the thresholds ``taus`` as a statistic of per-level arrays:
-    rliable's score distribution (``library.score_distributions``), the fraction of all runs,
-    levels pooled, whose score is above each threshold."""
-    library, _ = _rliable()
+    rliable's score distribution, the fraction of all runs, levels pooled, whose score is above each
+    threshold (``library.run_score_deviation``, ``mean(scores > tau)``, here for every tau in one
+    comparison: rliable's ``score_distributions`` loops over them in Python, a call per threshold and
+    resample; tests/test_stats.py checks the two agree)."""
     taus = np.asarray(taus, dtype=float)
 
     def fraction_above(*strata):
-        return np.asarray(library.score_distributions(np.concatenate([np.ravel(s) for s in strata]), taus))
+        pooled = np.concatenate([np.ravel(s) for s in strata])
+        return np.mean(pooled[:, None] > taus[None, :], axis=0)
 
     return fraction_above

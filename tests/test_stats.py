@@ -70,3 +70,39 @@ def test_probability_of_improvement_paired_and_unpaired():
     assert unpaired_improvement(x, y) == 0.75  # 2 > 1, 2 < 3, 4 > 1, 4 > 3: three of the four pairs
     tie = paired_improvement([np.array([1.0, 1.0])], [np.array([1.0, 0.0])])
     assert tie[0].tolist() == [0.5, 1.0]  # a tie counts a half
+
+
+def test_the_profile_is_rliables_score_distribution():
+    from rliable import library
+
+    from baselines.stats import profile
+
+    strata = [np.array([-10.0, 0.2, 1.0, 1.5]), np.array([0.0, 1.0]), np.array([3.0])]
+    taus = np.linspace(-1.0, 3.0, 17)
+    expected = library.score_distributions(np.concatenate(strata), taus)
+    assert profile(taus)(*strata).tolist() == list(expected)
+
+
+def test_each_levels_iqm_is_rliables():
+    from rliable import metrics
+
+    from baselines.stats import aggregates
+
+    strata = [np.arange(8.0), np.array([5.0, 1.0, 9.0, 2.0, 7.0, 3.0, 4.0, 0.5]), np.array([2.0]), np.arange(5.0)]
+    got = aggregates(*strata)
+    assert got[3:].tolist() == [metrics.aggregate_iqm(s) for s in strata]
+    assert got[0] == metrics.aggregate_iqm(np.concatenate(strata))
+    assert got[1] == metrics.aggregate_median(np.array([[s.mean() for s in strata]]))
+
+
+def test_the_iqm_is_rliables_aggregate_iqm():
+    from rliable import metrics
+
+    from baselines.stats import iqm
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 4, 7, 10, 100, 101):
+        x = rng.standard_cauchy(n)
+        assert iqm(x) == metrics.aggregate_iqm(x)  # the same function, bit for bit
+    table = rng.normal(size=(10, 4))
+    assert iqm(table, axis=0).tolist() == [metrics.aggregate_iqm(table[:, j]) for j in range(4)]
