@@ -1029,21 +1029,24 @@ def write_figures(doc: dict, folder: str) -> list[str]:
     if s["overall"]:
         fig, axes = plt.subplots(1, 3, figsize=(11, 0.5 + 0.45 * len(s["overall"])), sharey=True)
         shown = list(s["overall"])
+        floor = -1.0  # a value below is drawn at the edge, with its number (a clipped policy's -10)
+        top = max(2.0, *(s["overall"][n][a]["ci95"][1] for n in shown for a in stats.AGGREGATES))
         for ax, agg in zip(axes, stats.AGGREGATES, strict=True):
             for y, n in enumerate(shown):
                 v = s["overall"][n][agg]
+                if v["ci95"][1] < floor:
+                    ax.plot(floor, y, "<", color=colours[n], ms=8)
+                    ax.annotate(f"{v['value']:.3g}", (floor, y), xytext=(8, 4), textcoords="offset points", fontsize=8)
+                    continue
+                lo, hi = max(v["ci95"][0], floor), v["ci95"][1]
                 ax.errorbar(
-                    v["value"],
-                    y,
-                    xerr=[[v["value"] - v["ci95"][0]], [v["ci95"][1] - v["value"]]],
-                    fmt="o",
-                    color=colours[n],
-                    capsize=3,
+                    max(v["value"], floor), y, xerr=[[v["value"] - lo], [hi - v["value"]]], fmt="o", color=colours[n]
                 )
             ax.axvline(1.0, color="0.5", ls=":", lw=0.8)
             ax.axvline(0.0, color="0.5", ls=":", lw=0.8)
+            ax.set_xlim(floor - 0.15, top + 0.1)
             ax.set_title(agg.upper() if agg == "iqm" else agg)
-            ax.set_xlabel("normalised score")
+            ax.set_xlabel("normalised score (95% interval)")
         axes[0].set_yticks(range(len(shown)), shown)
         axes[0].invert_yaxis()
         save(fig, "aggregates.png")
