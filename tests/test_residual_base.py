@@ -170,3 +170,12 @@ def test_checkpoints_are_selected_against_the_base_the_residual_corrects(tmp_pat
         ("c1_escape", 2, False),
         ("c1_escape", 2, True),
     ]
+
+
+def test_a_run_says_when_its_weights_are_the_fallback():
+    passed = {"chosen": "eval/step_2/model.zip", "chosen_steps": 2, "candidates": [{"passes": False}, {"passes": True}]}
+    failed = {"chosen": "checkpoints/last.zip", "chosen_steps": 3, "candidates": [{"passes": False}]}
+    assert residual_ppo.selection_note(passed, "c1").endswith("chosen on the validation seeds (eval/selection.json)")
+    note = residual_ppo.selection_note(failed, "c1_escape")
+    assert "checkpoints/last.zip (3 steps), the fallback: no evaluated weights passed" in note
+    assert "more unfinished runs than c1_escape" in note and "chosen on" not in note

@@ -609,6 +609,18 @@ def validation_verdict(results: dict) -> dict:
     }
 
 
+def selection_note(selection: dict, base: str) -> str:
+    """The line a run prints about :func:`select_model`'s choice: which weights, and whether they
+    were chosen or are the fallback (no evaluation passed)."""
+    chosen = f"model.zip: {selection['chosen']} ({selection['chosen_steps']} steps)"
+    if any(c["passes"] for c in selection["candidates"]):
+        return f"{chosen}, chosen on the validation seeds (eval/selection.json)"
+    return (
+        f"{chosen}, the fallback: no evaluated weights passed (each had a collision run or more unfinished "
+        f"runs than {base}; eval/selection.json)"
+    )
+
+
 def select_model(a: Args, steps: int) -> dict:
     """Choose ``model.zip`` among the run's validation evaluations up to ``steps`` agent-steps
     (see ``--select``): the passing one with the lowest mean F_obj integral, or the final weights
@@ -708,12 +720,7 @@ def _train(a: Args) -> int:
         if not os.path.isfile(os.path.join(a.out, "eval", f"step_{trained}", "model.zip")):
             evaluate_on_validation(model, a)  # the final weights are a candidate too
         selection = select_model(a, trained)
-        print(
-            f"model.zip: {selection['chosen']} ({selection['chosen_steps']} steps), chosen on the validation "
-            f"seeds (eval/selection.json)",
-            file=sys.stderr,
-            flush=True,
-        )
+        print(selection_note(selection, a.residual_base), file=sys.stderr, flush=True)
         model = load_model(os.path.join(a.out, selection["chosen"]), device="cpu")
     save_atomic(model, os.path.join(a.out, "model.zip"))
     if a.eval_freq:
