@@ -116,3 +116,39 @@ def test_the_shipped_model_s_figures_are_pinned_bit_for_bit(tmp_path):
     assert runs[1000001]["f_obj_integral"] == 34.32858742533366
     assert runs[1000001]["completion_time"] == 54.1399999999978
     assert runs[1000000]["return"] == -268.8708536396784 and runs[1000000]["collisions"] == 0
+
+
+ESCAPE = ROOT / "models" / "residual_escape_medium.zip"
+
+
+def test_the_exported_escape_model_is_its_torch_policy_to_1e_5():
+    """The residual over c1_escape ships exported too (the same observation size as the other)."""
+    from train.export import from_sb3
+    from train.policy import load_model
+
+    obs = np.load(ROOT / "tests" / "data" / "residual_medium_obs.npz")["obs"]
+    model = load_model(str(ESCAPE), device="cpu")
+    torch_action, _ = model.predict(obs, deterministic=True)
+    shipped = MlpPolicy.load(str(ROOT / "models" / "residual_escape_medium.policy"))
+    np.testing.assert_allclose(shipped.act(obs), torch_action, atol=1e-5, rtol=0)
+    assert np.array_equal(from_sb3(model).act(obs), shipped.act(obs))
+
+
+@pytest.mark.slow
+def test_the_escape_model_s_figures_are_pinned_bit_for_bit(tmp_path):
+    """The docs' runs 1000000-1000001 of ``models/residual_escape_medium.zip`` through the exported
+    kernel, over its base c1_escape (read from its config), with their trajectory hashes."""
+    from train.evaluate import main as evaluate_main
+
+    out = tmp_path / "ev"
+    argv = ["--model", str(ESCAPE), "--out", str(out), "--seeds", "1000000-1000001", "--no-figures", "--quiet"]
+    assert evaluate_main(argv) == 0
+    results = json.loads((out / "results.json").read_text())
+    runs = {r["seed"]: r["metrics"] for r in results["runs"] if r["policy"] == "model"}
+    assert runs[1000000]["f_obj_integral"] == 19.42107263345384
+    assert runs[1000001]["f_obj_integral"] == 28.405456810211472
+    assert runs[1000001]["completion_time"] == 54.46999999999773
+    assert runs[1000000]["return"] == 14.510369536847463 and runs[1000000]["collisions"] == 0
+    assert runs[1000000]["trajectory_hash"] == "dcf63b6dc656e9139c9b060e1fd0ceb8"
+    assert runs[1000001]["trajectory_hash"] == "6529a0ecba332d52e08d91df488eba6e"
+    assert {r["policy"] for r in results["runs"]} == {"c1", "c2", "c1_escape", "model"}
