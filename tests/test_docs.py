@@ -329,7 +329,7 @@ def test_the_readme_is_a_short_door():
     for needed in (
         "docs/env.gif",
         'pip install -e ".[plot]" && python -m baselines.evaluate',
-        'pip install torch==2.13.0 && pip install -e ".[dev]" && python -m pytest -q',
+        'pip install torch==2.13.0 && pip install -e ".[dev]" && python -m pytest -q -n auto --dist loadfile',
         'vfe.parallel_env("',
         "python -m baselines.evaluate --scenario random_medium_test",
         "python -m train.evaluate --model models/residual_medium.zip",
