@@ -61,8 +61,8 @@ from vs_formation_env.scenarios import (
     SWING_AMPLITUDE,
     SWING_PERIOD,
     TEST_SEEDS,
-    _swinging,
     parse_random_name,
+    swinging,
 )
 
 from . import stats
@@ -150,24 +150,13 @@ def _failures(share, sc: Scenario) -> dict:
     return {"failures": out} if out else {}
 
 
-class _Fixed:
-    """Stands in for the generator of ``scenarios._swinging``: its three draws (amplitude, period,
-    phase), in that order, are these values."""
-
-    def __init__(self, *values: float):
-        self.values = list(values)
-
-    def uniform(self, low, high) -> float:
-        return self.values.pop(0)
-
-
 def _obstacle_speed(speed, sc: Scenario) -> dict:
     """Every obstacle swings across the path at its nearest point (as the dynamic level's moving
     ones do), amplitude :data:`SWING_OF_SPEED`, phase 0, with the peak speed ``speed``."""
     if not speed:
         return {}
     period = 2 * math.pi * SWING_OF_SPEED / speed
-    return {"obstacles": tuple(_swinging(o, sc.path, _Fixed(SWING_OF_SPEED, period, 0.0)) for o in sc.obstacles)}
+    return {"obstacles": tuple(swinging(o, sc.path, SWING_OF_SPEED, period, 0.0) for o in sc.obstacles)}
 
 
 #: The robustness axes, each from off to the largest setting docs/beyond_the_paper.md documents,

@@ -232,22 +232,32 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> 
 
 
 def _swinging(o: Obstacle, path: paths.Path, rng: np.random.Generator) -> Obstacle:
-    """``o`` swinging across the path at its nearest point, with a random amplitude, period and phase."""
+    """``o`` swinging across the path at its nearest point, with a random amplitude, period and
+    phase (drawn in that order)."""
+    amp = float(rng.uniform(*SWING_AMPLITUDE))
+    period = float(rng.uniform(*SWING_PERIOD))
+    return swinging(o, path, amp, period, float(rng.uniform(-math.pi, math.pi)))
+
+
+def swinging(o: Obstacle, path: paths.Path, amplitude: float, period: float, phase: float) -> Obstacle:
+    """``o`` swinging across ``path`` at the path's point nearest to it: amplitude ``amplitude`` m
+    along the line from that point through ``o``'s centre (the path's normal where ``o`` lies on
+    the path), period ``period`` s, phase ``phase`` rad (the dynamic level's moving obstacles, and
+    the task suite's obstacle-speed axis)."""
     pts = path.points(400)
     near = pts[np.argmin(np.hypot(pts[:, 0] - o.x, pts[:, 1] - o.y))]
     across = np.array([o.x, o.y]) - near
     norm = float(np.hypot(*across))
     across = across / norm if norm > 1e-9 else np.array([0.0, 1.0])
-    amp = float(rng.uniform(*SWING_AMPLITUDE))
     return Obstacle(
         o.x,
         o.y,
         o.r,
         o.R,
-        ax=float(across[0] * amp),
-        ay=float(across[1] * amp),
-        period=float(rng.uniform(*SWING_PERIOD)),
-        phase=float(rng.uniform(-math.pi, math.pi)),
+        ax=float(across[0] * amplitude),
+        ay=float(across[1] * amplitude),
+        period=float(period),
+        phase=float(phase),
     )
 
 
