@@ -24,11 +24,11 @@ import numpy as np
 
 from . import _jit
 from .clock import EpisodeClock
-from .controllers import C1EscapePolicy, C1Policy
 from .fused import Outcome, _act_observe_kernel, _outcome_kernel
 from .info import ROBOT_INFO_KEYS, TEAM_INFO_KEYS, batch_info, info_call, info_values, team_info
 from .observation import build_observations, observation_calls
 from .options import ACTION_MODES, OPTION_NAMES, OPTION_RANGES, RESIDUAL_BASES, EnvOptions, split_overrides
+from .policies import POLICIES
 from .record import REWARD_TERMS, StepRecord
 from .reward import RewardWeights, _near_kernel, _reward_kernel
 from .sim import FormationSim, check_actions
@@ -77,9 +77,9 @@ class FormationCore:
     def _attach(self, sim: FormationSim, options: EnvOptions) -> None:
         self.options = options
         self.sim = sim
-        # the base controller (options.residual_base): C1, or C1 with the scripted escape; both keep
-        # C1's replanned reference, which the observation carries
-        self.c1 = (C1EscapePolicy if options.residual_base == "c1_escape" else C1Policy)(options.c1_gains)
+        # the base controller (options.residual_base), by the registry's class of that name: C1, or C1
+        # with the scripted escape; both keep C1's replanned reference, which the observation carries
+        self.c1 = POLICIES[options.residual_base](options.c1_gains)
         self.layout = options.layout
         self.clock = EpisodeClock(self.sim, options.terminate_on_collision, options.max_steps)
         self.weights = RewardWeights.of(options)
@@ -250,7 +250,7 @@ class FormationCore:
         :param checked: the face has checked that ``action`` is a finite float64 ``(B, N, 2)``
             array, so it is not checked again (the physical action made of it is finite too)."""
         sim = self.sim
-        fused = type(self.c1) is C1Policy  # the one-call kernel runs C1's law, not the escape's
+        fused = self.options.residual_base == "c1"  # the one-call kernel runs C1's law, not the escape's
         if not fused or self.options.decision_period != 1 or sim.n_envs >= _jit.PARALLEL_MIN_BATCH:
             return (*self.act(action, metrics), self.observations())
         if not checked:
