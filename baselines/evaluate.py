@@ -59,7 +59,7 @@ from vs_formation_env.io import FolderError, folder_lock, replaced_folder, write
 from vs_formation_env.metrics import METRIC_NAMES, TRAJECTORY_HASH
 from vs_formation_env.policies import POLICIES, build_policy, policy_factory
 
-from .jobs import Job, UsageError, compare, resolve_scenarios, setting_overrides
+from .jobs import CommaListParser, Job, UsageError, compare, resolve_scenarios, setting_overrides
 
 SCHEMA_VERSION = 4  # 3: the reward metrics (return, return_<term>, episode_cost); 4: each run's trajectory_hash
 
@@ -359,6 +359,38 @@ def _p_value(p: float | None) -> str:
     return "< 1e-300" if p == 0 else f"{p:.2g}"
 
 
+#: What each column of ``summary.md`` is: its unit, which way is better, and whether it counts at the
+#: end of the run or at any time during it (the metrics are defined in ``vs_formation_env.metrics``).
+COLUMN_NOTES = {
+    "f_obj_integral": "the integral of the paper's objective F_obj (eq. 39) over the run, sum_k F_obj dt; "
+    "lower is better",
+    "completed": "share of runs whose path parameter s reached the path's end with no collision on the way; "
+    "higher is better",
+    "completion_time": "s, when s first reached the path's end, over the runs that reached it (a run that "
+    "reached it after a collision counts here but not in completed); lower is better",
+    "time_off_formation": "s, time during which some robot was far from its place-holder; lower is better",
+    "trapped_robots": "robots trapped at the end of the run (a robot trapped for a while and freed later is "
+    "not counted; the figures mark every trapped spell); lower is better",
+    "unconverged_robots": "robots still far from their place-holders over the run's last seconds, and not "
+    "trapped, at the end; lower is better",
+    "collisions": "collision events at any time during the run (a robot entering collision); 0 is the goal",
+    "min_clearance": "m, the smallest distance d - r from a robot's centre to an obstacle's singular "
+    "radius over the run (the paper's point robot); higher is safer, below 0 a collision",
+    "min_body_clearance": "m, min_clearance minus the body radius (a real robot's body); higher is safer",
+    "min_robot_clearance": "m, the smallest robot-to-robot gap between bodies over the run; higher is safer",
+}
+
+
+def column_notes() -> str:
+    """The legend under the summary table: each column's unit and direction (:data:`COLUMN_NOTES`)."""
+    lines = [
+        "Each cell is the mean over the row's n runs that have a value, ± the half-width of its 95% t interval "
+        "where n > 1.\n"
+    ]
+    lines += [f"- `{name}`: {COLUMN_NOTES[name]}." for name in SUMMARY_COLUMNS]
+    return "\n".join(lines) + "\n"
+
+
 def summary_markdown(rows: list[dict]) -> str:
     head = "| scenario | policy | law | dt (s) | perturb | n | " + " | ".join(SUMMARY_COLUMNS) + " |"
     lines = [head, "|" + "---|" * (6 + len(SUMMARY_COLUMNS))]
@@ -428,7 +460,8 @@ def results_csv(runs: list[dict]) -> str:
 
 # ---- the CLI -------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = CommaListParser(
+        comma_flags=("--seeds", "--dt"),
         prog="python -m baselines.evaluate",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -450,7 +483,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FIELD=VALUE",
         help="repeatable: a scenario field for every scenario, VALUE in TOML (e.g. actuation_delay=2)",
     )
-    ap.add_argument("--baseline", help="policy the others are compared with, seed by seed (one of --policy)")
+    ap.add_argument(
+        "--baseline",
+        help="policy the others are compared with, seed by seed (one of --policy; 'none' for no comparison) "
+        "(default: c1 when --policy is not given, so the main job compares C2 with C1)",
+    )
     ap.add_argument("--out", default="results/evaluate", help="output folder (default: results/evaluate)")
     ap.add_argument(
         "--paper",
@@ -502,6 +539,10 @@ def plan(args) -> list[Job]:
         raise UsageError(f"--policy names a policy twice: {policies}")
     for pol in policies:
         check_policy(pol)  # validate every policy before anything runs
+    if args.baseline is None and not args.policy and not args.paper:
+        args.baseline = "c1"  # the main job: C1 against C2, paired
+    if args.baseline == "none":
+        args.baseline = None
     if args.baseline is not None and args.baseline not in policies:
         raise UsageError(f"--baseline {args.baseline!r} is not among the policies {policies}")
     specs = args.scenario or ["paper_set1"]
@@ -646,15 +687,21 @@ def run_and_write(
     baseline: str | tuple[str, ...] | None = None,
     bodies: bool = True,
     html: bool | None = None,
+    done: dict | None = None,
 ) -> list[dict]:
     """Run every job and write results.json, results.csv, summary.md (and figures, the paper report).
 
     :param html: write the records and ``replay.html`` (None: when ``figures``); the records are
-        written whenever figures or the page are."""
+        written whenever figures or the page are.
+    :param done: the runs of jobs run before, by :attr:`Job.key`: those jobs are not run again (a
+        deterministic policy on the same seeds gives the same runs; no trajectory is recorded)."""
     html = figures if html is None else html
     bar = None if quiet else _progress(len(jobs))
     runs, trajectories = [], {}
     for n, job in enumerate(jobs):
+        if done is not None and job.key in done:
+            runs.extend(done[job.key])
+            continue
         if bar:
             bar(n, job)
         recording = figures or html or paper
@@ -679,11 +726,15 @@ def run_and_write(
             {"version": SCHEMA_VERSION, "config": config, "runs": runs, "comparisons": comps},
         )
         write_text(os.path.join(tmp, "results.csv"), results_csv(runs))
-        write_text(os.path.join(tmp, "summary.md"), "# Summary\n\n" + table + "\n" + comparison_markdown(comps))
         if figures:
             from . import figures as figs
 
             figs.write_all({k: v for k, v in trajectories.items() if _figure_job(k, paper, jobs)}, tmp, bodies)
+        pictures = sorted(f for f in os.listdir(tmp) if f.endswith(".png"))
+        if pictures:
+            table += "\nFigures in this folder: " + ", ".join(f"[{f}]({f})" for f in pictures) + ".\n"
+        text = "# Summary\n\n" + table + "\n" + column_notes() + "\n" + comparison_markdown(comps)
+        write_text(os.path.join(tmp, "summary.md"), text)
         if figures or html:  # the recorded seeds, and the page that replays them (vs_formation_env/replay.py)
             from vs_formation_env import replay
 
@@ -699,13 +750,13 @@ def run_and_write(
     if not quiet:
         print(table)
         print(comparison_markdown(comps))
-        print(
-            f"wrote {out}/results.json, results.csv, summary.md"
-            + (", figures" if figures else "")
-            + (", records" if figures or html else "")
-            + (", replay.html" if html else "")
-            + (", paper_report.md" if paper else "")
-        )
+    print(  # --quiet too: where the results are is the one line a quiet run prints
+        f"wrote {out}/results.json, results.csv, summary.md"
+        + (", figures" if figures else "")
+        + (", records" if figures or html else "")
+        + (", replay.html" if html else "")
+        + (", paper_report.md" if paper else "")
+    )
     return runs
 
 

@@ -5,10 +5,12 @@ neither of them.
 
 from __future__ import annotations
 
+import argparse
+import sys
 from dataclasses import dataclass
 
 import vs_formation_env as vfe
-from vs_formation_env.scenarios import TEST_SEEDS, VALIDATION_SEEDS, parse_random_name
+from vs_formation_env.scenarios import SPLITS, TEST_SEEDS, VALIDATION_SEEDS, parse_random_name
 
 from .stats import paired_comparison
 
@@ -48,6 +50,30 @@ class Job:
         return (self.label, self.policy_spec, self.law, self.dt, self.perturb)
 
 
+class CommaListParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose "unrecognized arguments" error, where a flag of ``comma_flags``
+    was given several values apart (``--dt 0.005 0.01``), says that the flag takes one
+    comma-separated value (``--dt 0.005,0.01``)."""
+
+    def __init__(self, *args, comma_flags: tuple[str, ...] = (), **kwargs):
+        super().__init__(*args, **kwargs)
+        self.comma_flags = comma_flags
+        self._argv: list[str] = []
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._argv = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
+    def error(self, message: str):
+        if message.startswith("unrecognized arguments"):
+            argv = self._argv
+            for k, token in enumerate(argv[:-2]):
+                if token in self.comma_flags and not argv[k + 1].startswith("-") and not argv[k + 2].startswith("-"):
+                    message += f" ({token} takes one comma-separated value: {token} {argv[k + 1]},{argv[k + 2]})"
+                    break
+        super().error(message)
+
+
 def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overrides: dict):
     """``(label, scenarios, seeds)``: one scenario per seed for a suite, else the one scenario repeated."""
     kw = dict(overrides)
@@ -58,6 +84,15 @@ def resolve_scenarios(spec: str, seeds: list[int] | None, law: str | None, overr
         if suite is not None and suite.seed is None:
             default = {"test": TEST_SEEDS, "val": VALIDATION_SEEDS}.get(suite.split, range(100))
             chosen = seeds if seeds is not None else list(default)
+            lo, hi = SPLITS[suite.split]
+            outside = [x for x in chosen if not lo <= x < hi]
+            if outside:
+                hint = "the documented 1000000-1000099" if suite.split == "test" else f"e.g. {lo}-{lo + 99}"
+                raise UsageError(
+                    f"--seeds {outside[0]} is not a seed of {spec}: its {suite.split} split holds the seeds "
+                    f"{lo}-{hi - 1} ({hint}); splits: "
+                    + ", ".join(f"random_{suite.level}_{k} {a}-{b - 1}" for k, (a, b) in SPLITS.items())
+                )
             return spec, [vfe.random_field(suite.level, s, suite.split, **kw) for s in chosen], chosen
         sc = vfe.get_scenario(spec, **kw)
     except ValueError as exc:

@@ -157,3 +157,38 @@ def test_training_refuses_the_evaluation_splits(scenario, tmp_path, capsys):
     assert residual_ppo.main(["--scenario", scenario, "--out", str(tmp_path / "run")]) == 2
     assert "split, which evaluation reports on" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("module", "args", "hint"),
+    [
+        ("baselines.evaluate", ["--dt", "0.005", "0.01"], "(--dt takes one comma-separated value: --dt 0.005,0.01)"),
+        ("baselines.evaluate", ["--seeds", "0", "1"], "(--seeds takes one comma-separated value: --seeds 0,1)"),
+        (
+            "baselines.suite",
+            ["--levels", "easy", "hard"],
+            "(--levels takes one comma-separated value: --levels easy,hard)",
+        ),
+    ],
+)
+def test_a_list_flag_given_values_apart_says_it_takes_commas(module, args, hint, tmp_path, capsys):
+    main = __import__(module, fromlist=["main"]).main
+    with pytest.raises(SystemExit) as exit_:
+        main([*args, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "unrecognized arguments" in err and hint in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_seeds_outside_the_split_name_its_range_and_the_others(tmp_path, capsys):
+    from baselines import evaluate
+
+    out = tmp_path / "out"
+    assert evaluate.main(["--scenario", "random_medium_test", "--seeds", "0-9", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "error: --seeds 0 is not a seed of random_medium_test: its test split holds the seeds 1000000-1999999 "
+        "(the documented 1000000-1000099); splits: random_medium_train 0-999999, random_medium_test "
+        "1000000-1999999, random_medium_val 2000000-2999999"
+    )
+    assert not out.exists()

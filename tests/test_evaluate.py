@@ -35,8 +35,24 @@ def test_default_run_writes_every_file(tmp_path, capsys):
     csv_lines = (tmp_path / "results.csv").read_text().strip().splitlines()
     assert len(csv_lines) == 3
     assert csv_lines[0].startswith("scenario,policy,law,dt,perturb,seed,n_robots,f_obj_integral")
-    assert "| paper_set1 | c1 | P1 | 0.01 | 0 | 1 |" in (tmp_path / "summary.md").read_text()
-    assert data["comparisons"] == []  # no --baseline
+    summary = (tmp_path / "summary.md").read_text()
+    assert "| paper_set1 | c1 | P1 | 0.01 | 0 | 1 |" in summary
+    # the main job compares C2 with C1, seed by seed, without being asked
+    assert [(c["policy"], c["baseline"]) for c in data["comparisons"]] == [("c2", "c1")]
+    assert "## Paired comparisons against c1" in summary and data["config"]["baseline"] == "c1"
+    # every column says its unit, its direction, and when it counts
+    assert "- `f_obj_integral`: the integral of the paper's objective F_obj (eq. 39)" in summary
+    assert "- `trapped_robots`: robots trapped at the end of the run" in summary
+    assert "- `collisions`: collision events at any time during the run" in summary
+    assert "Figures in this folder: [errors_paper_set1_c1_P1.png](errors_paper_set1_c1_P1.png)" in summary
+    assert out.strip() == f"wrote {tmp_path}/results.json, results.csv, summary.md, figures, records, replay.html"
+
+
+def test_baseline_none_turns_the_main_jobs_comparison_off(tmp_path, capsys):
+    code, _, _ = run_cli(["--out", str(tmp_path), "--quiet", "--baseline", "none", "--no-figures"], capsys)
+    assert code == 0
+    assert json.loads((tmp_path / "results.json").read_text())["comparisons"] == []
+    assert "Paired comparisons" not in (tmp_path / "summary.md").read_text()
 
 
 def test_figures_are_real_images(tmp_path, capsys):

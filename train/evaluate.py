@@ -16,13 +16,14 @@ are pickles inside zip files: load only files you trust.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 
 from baselines.evaluate import UsageError, check_out, parse_seeds
 from vs_formation_env.io import FolderError, folder_lock
 from vs_formation_env.mlp import MlpPolicy
-from vs_formation_env.scenarios import SPLITS, TEST_SEEDS
+from vs_formation_env.scenarios import SPLITS, TEST_SEEDS, get_scenario, parse_random_name, random_field
 
 from .export import exported_beside
 from .policy import CheckpointError, env_options, load_model, missing_extra, read_config
@@ -41,6 +42,34 @@ def split_of(seeds: list[int]) -> str:
     )
 
 
+def other_task(train_args: Args, task: tuple, scenario: str | None, n_robots: int | None) -> tuple:
+    """``(train_args, task)`` for ``--scenario`` and ``--n-robots``: the scenario replaced, the team
+    size added to the scenario overrides; a UsageError for a centralised model (its joint observation
+    fixes N) or a team size its scenario cannot take."""
+    if scenario is None and n_robots is None:
+        return train_args, task
+    if train_args.centralised and n_robots is not None:
+        raise UsageError("--n-robots: a centralised model's joint observation is made for its own team size")
+    if scenario is not None:
+        suite = parse_random_name(scenario)
+        if suite is not None and suite.seed is not None:
+            raise UsageError(f"--scenario {scenario!r} is one field: name the suite, e.g. random_{suite.level}")
+        train_args = dataclasses.replace(train_args, scenario=scenario)
+    overrides, opts = task
+    if n_robots is not None:
+        overrides = {**overrides, "n_robots": n_robots}
+    name = train_args.scenario
+    suite = parse_random_name(name)
+    try:  # built once here, so a bad name or team size is one line before anything runs
+        if suite is not None:
+            random_field(suite.level, SPLITS["test"][0], "test", **overrides)
+        else:
+            get_scenario(name, **overrides)
+    except (KeyError, TypeError) as exc:
+        raise UsageError(f"--scenario {name!r}: {exc}") from None
+    return train_args, (overrides, opts)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m train.evaluate",
@@ -56,6 +85,19 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument(
         "--seeds", default=f"{TEST_SEEDS[0]}-{TEST_SEEDS[-1]}", help="e.g. 1000000-1000099 or 2000000-2000019"
+    )
+    ap.add_argument(
+        "--scenario",
+        help="evaluate on another scenario than the one trained on: a random suite (random_hard) or a "
+        "named one (paper_set3; one seed is one run there); the model's env options are kept "
+        "(default: the training level's suite)",
+    )
+    ap.add_argument(
+        "--n-robots",
+        type=int,
+        metavar="N",
+        help="team size of the fields (random_field's n_robots, paper_set3's 2-4), for a policy per robot: "
+        "e.g. 5 to test a team size the model was not trained on (default: the scenario's own)",
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures and replay.html")
     ap.add_argument(
@@ -93,18 +135,17 @@ def main(argv=None) -> int:
             model = MlpPolicy.load(exported) if exported is not None else load_model(args.model, device="cpu")
             train_args = Args(**{k: v for k, v in config.items() if k in Args.__dataclass_fields__})
             task = (config.get("scenario_overrides", {"dt": train_args.dt}), env_options(config))
+        train_args, task = other_task(train_args, task, args.scenario, args.n_robots)
     except (CheckpointError, UsageError, ValueError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
         with folder_lock(args.out):  # one writer per output folder, as every CLI that writes one
             figures = not args.no_figures
-            runs = evaluate_model(model, train_args, args.out, seeds, figures, task, split, quiet=args.quiet)
+            evaluate_model(model, train_args, args.out, seeds, figures, task, split, quiet=args.quiet)
     except FolderError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if args.quiet:
-        print(f"{len(runs)} runs written to {args.out}")
     return 0
 
 

@@ -38,11 +38,20 @@ import numpy as np
 
 from vs_formation_env.config import check_choice
 from vs_formation_env.io import FolderError, atomic_path, folder_lock, write_json
-from vs_formation_env.scenarios import LEVELS, SPLITS, TEST_SEEDS, VALIDATION_SEEDS, FieldMixture, parse_random_name
+from vs_formation_env.scenarios import (
+    LEVELS,
+    SPLITS,
+    TEST_SEEDS,
+    VALIDATION_SEEDS,
+    FieldMixture,
+    check_team_sizes,
+    parse_random_name,
+)
 from vs_formation_env.task import EnvOptions
 
 from . import cli
 from .cli import Terminated, on_sigterm, task_field, task_of
+from .export import POLICY_SUFFIX, from_sb3
 from .policy import (
     CONFIG_NAME,
     CheckpointError,
@@ -123,6 +132,11 @@ class Args:
     same number of robots. Needs a ``random_<level>_train`` scenario."""
     curriculum_steps: int = 1_000_000
     """Agent-steps over which ``--curriculum`` hands over to the training level."""
+    team_sizes: list = field(default_factory=list)
+    """Train teams of several sizes at once, e.g. ``--team-sizes 2 3 4`` (empty: the level's own team):
+    formations of each size over the same random-field suite, with equal shares of the robot slots
+    (``MixedTeamVecEnv``). Validation and the final evaluation use the level's own team size;
+    ``train.evaluate --n-robots N`` tests any other. Needs a ``random_<level>_train`` scenario, per robot."""
     seed: int = 0
     """Seed of PPO and of the training envs."""
     checkpoint_freq: int = 100_000
@@ -205,6 +219,7 @@ BEFORE_THE_FLAG = {
     "trapped_starts": 0.0,
     "curriculum": "",
     "residual_base": "c1",
+    "team_sizes": [],
 }
 
 
@@ -253,12 +268,19 @@ def check_mixture(a: Args) -> None:
         raise ValueError("--hard-pool does nothing without --hard-fraction or --trapped-starts")
     if a.curriculum_steps != default["curriculum_steps"].default and not a.curriculum:
         raise ValueError("--curriculum-steps does nothing without --curriculum")
-    if not (a.hard_fraction or a.curriculum or a.trapped_starts):
+    if a.team_sizes:
+        check_team_sizes(a.team_sizes)
+        if a.hard_fraction or a.curriculum or a.trapped_starts or a.centralised:
+            raise ValueError(
+                "--team-sizes trains on fresh fields of the suite, per robot: it does not combine with "
+                "--hard-fraction, --trapped-starts, --curriculum or --centralised"
+            )
+    if not (a.hard_fraction or a.curriculum or a.trapped_starts or a.team_sizes):
         return
     suite = parse_random_name(a.scenario)
     if suite is None or suite.seed is not None:
         raise ValueError(
-            "--hard-fraction, --trapped-starts and --curriculum need a random_<level>_train scenario, "
+            "--hard-fraction, --trapped-starts, --curriculum and --team-sizes need a random_<level>_train scenario, "
             f"got --scenario {a.scenario!r}"
         )
     if a.curriculum:
@@ -382,16 +404,21 @@ def run_config(a: Args) -> dict:
 
 
 def make_venv(a: Args, hard: list[int] | None = None, starts: list | None = None, start_seed: int | None = None):
-    """``(VecMonitor over the training FormationVecEnv, its FieldMixture or None)``.
+    """``(VecMonitor over the training FormationVecEnv (a MixedTeamVecEnv with --team-sizes), its
+    FieldMixture or None)``.
 
     :param hard: :func:`hard_seeds` (found here when needed and not given).
     :param starts: :func:`trapped_starts` (likewise).
     :param start_seed: the seed of the trapped-start draws (default ``--seed``)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from vs_formation_env.sb3_vec_env import FormationVecEnv
+    from vs_formation_env.sb3_vec_env import FormationVecEnv, MixedTeamVecEnv
 
     overrides, options = task_of(a)
+    if a.team_sizes:
+        venv = MixedTeamVecEnv(a.scenario, a.team_sizes, n_envs=a.n_envs, **overrides, **options.to_dict())
+        venv.seed(a.seed)
+        return VecMonitor(venv), None
     if hard is None and (a.hard_fraction or a.trapped_starts):
         hard = hard_seeds(a)
     source = training_source(a, hard)
@@ -474,6 +501,8 @@ def callbacks(a: Args, mixture: FieldMixture | None = None):
             self.last_eval = 0
             self.frozen = False
             self.ended, self.f_sum, self.f_n = 0, 0.0, 0  # episodes since the last progress line
+            self.team = None  # each slot's robots per formation, read at the first step
+            self.base_runs: dict = {}  # the base controllers' validation runs, run once (evaluate_model)
 
         def _on_rollout_start(self) -> None:
             if mixture is not None and a.curriculum:  # the curriculum hands over as training goes on
@@ -492,10 +521,13 @@ def callbacks(a: Args, mixture: FieldMixture | None = None):
             self.frozen = frozen
 
         def _on_step(self) -> bool:
-            for info in self.locals.get("infos", []):
+            if self.team is None:  # each slot's team size: every robot of a formation reports its end
+                env = self.training_env
+                self.team = [1] * env.num_envs if env.get_attr("centralised")[0] else env.get_attr("n_robots")
+            for q, info in enumerate(self.locals.get("infos", [])):
                 m = info.get("formation")
                 if m is not None:
-                    self.ended += 1
+                    self.ended += 1 / self.team[q]
                     if m["f_obj_integral"] is not None:  # None: it overflowed
                         self.logger.record_mean("formation/f_obj_integral", m["f_obj_integral"])
                         self.f_sum, self.f_n = self.f_sum + m["f_obj_integral"], self.f_n + 1
@@ -511,7 +543,7 @@ def callbacks(a: Args, mixture: FieldMixture | None = None):
                 self._progress_line()
             if a.eval_freq and self.num_timesteps - self.last_eval >= a.eval_freq:
                 self.last_eval = self.num_timesteps
-                evaluate_on_validation(self.model, a)
+                evaluate_on_validation(self.model, a, self.base_runs)
             return True
 
         def _progress_line(self) -> None:
@@ -521,12 +553,10 @@ def callbacks(a: Args, mixture: FieldMixture | None = None):
             now = time.perf_counter()
             rate = (self.num_timesteps - self.steps_line) / max(now - self.t_line, 1e-9)
             f = f"{self.f_sum / self.f_n:.4g}" if self.f_n else "-"  # every slot of a formation has its F_obj
-            env = self.training_env
-            per = 1 if env.get_attr("centralised")[0] else env.get_attr("n_robots")[0]
             pct = 100 * self.num_timesteps / a.total_timesteps
             print(
                 f"step {self.num_timesteps} of {a.total_timesteps} ({pct:.0f}%): {rate:,.0f} agent-steps/s; "
-                f"{self.ended // per} episodes ended since the last line, their mean F_obj integral {f}",
+                f"{round(self.ended)} episodes ended since the last line, their mean F_obj integral {f}",
                 file=sys.stderr,
                 flush=True,
             )
@@ -545,12 +575,17 @@ def evaluate_model(
     task: tuple[dict, EnvOptions] | None = None,
     split: str = "test",
     quiet: bool = True,
+    steps: int | None = None,
+    cache: dict | None = None,
 ) -> list[dict]:
     """The learned policy (``model``) beside C1 and C2 on seeds of the training level, via the baselines
     harness, with the paired comparison against C1.
 
     :param task: ``(scenario overrides, env options)`` as saved with the model; default :func:`task_of`.
     :param split: ``"test"`` for a reported result, ``"val"`` for checkpoint selection during training.
+    :param steps: the model's agent-steps, for the config (default ``model.num_timesteps``: an SB3 model).
+    :param cache: the scripted policies' runs of earlier calls of one training run, by job and seeds:
+        read, and filled with what this call runs (they are deterministic, so each runs once per run).
     """
     from baselines.evaluate import Job, run_and_write
     from vs_formation_env import get_scenario, random_field
@@ -560,11 +595,12 @@ def evaluate_model(
 
     overrides, opts = task if task is not None else task_of(a)
     suite = parse_random_name(a.scenario)
+    team = f"_n{overrides['n_robots']}" if "n_robots" in overrides else ""  # a team size not the level's
     if suite is not None and suite.seed is None:
-        label = f"random_{suite.level}_{split}"
+        label = f"random_{suite.level}_{split}{team}"
         scenarios = [random_field(suite.level, s, split, **overrides) for s in seeds]
     else:
-        label = a.scenario
+        label = f"{a.scenario}{team}"
         scenarios = [get_scenario(a.scenario, **overrides)] * len(seeds)
     law, dt = scenarios[0].path_law, scenarios[0].dt
     bases = ("c1",) if opts.residual_base == "c1" else ("c1", opts.residual_base)
@@ -574,15 +610,27 @@ def evaluate_model(
         Job(label, scenarios, seeds, "model", law, dt, factory=lambda: LearnedPolicy(model, opts, a.centralised))
     )
     os.makedirs(out, exist_ok=True)
-    config = {"model_steps": int(model.num_timesteps), "train": dataclasses.asdict(a), "split": split}
-    return run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline=bases)
+    steps = int(model.num_timesteps if steps is None else steps)
+    config = {"model_steps": steps, "train": dataclasses.asdict(a), "split": split}
+    known = {} if cache is None else cache
+    cached = {j.key: known[j.key, tuple(seeds)] for j in jobs if (j.key, tuple(seeds)) in known}
+    runs = run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline=bases, done=cached)
+    if cache is not None:
+        for job in jobs[:-1]:  # the scripted ones
+            cache[job.key, tuple(seeds)] = [r for r in runs if r["policy"] == job.policy_spec]
+    return runs
 
 
-def evaluate_on_validation(model, a: Args) -> str:
+def evaluate_on_validation(model, a: Args, cache: dict | None = None) -> str:
     """Evaluate ``model`` on the run's validation seeds into ``eval/step_<steps>/``, with the weights
-    evaluated beside the results (``model.zip``) so that :func:`select_model` can choose them."""
+    evaluated beside the results (``model.zip``) so that :func:`select_model` can choose them.
+
+    The actor runs exported (:func:`train.export.from_sb3`, the compiled float64 kernel that
+    ``train.evaluate`` runs too), and the base controllers' runs come from ``cache`` after the first
+    evaluation (:func:`evaluate_model`)."""
     out = os.path.join(a.out, "eval", f"step_{model.num_timesteps}")
-    evaluate_model(model, a, out, seeds=list(VALIDATION_SEEDS[: a.eval_seeds]), split="val", figures=False)
+    seeds = list(VALIDATION_SEEDS[: a.eval_seeds])
+    evaluate_model(from_sb3(model), a, out, seeds, split="val", figures=False, steps=model.num_timesteps, cache=cache)
     save_atomic(model, os.path.join(out, "model.zip"))
     return out
 
@@ -691,12 +739,13 @@ def _train(a: Args) -> int:
     start = model.num_timesteps
     remaining = a.total_timesteps - start
     t0 = time.perf_counter()
+    log = callbacks(a, mixture)
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         if remaining > 0:
             model.learn(
                 remaining,
-                callback=callbacks(a, mixture),
+                callback=log,
                 reset_num_timesteps=not a.resume,
                 progress_bar=a.progress_bar,
                 tb_log_name="ppo",
@@ -718,11 +767,13 @@ def _train(a: Args) -> int:
     save_atomic(model, ckpt)
     if a.eval_freq and a.select:
         if not os.path.isfile(os.path.join(a.out, "eval", f"step_{trained}", "model.zip")):
-            evaluate_on_validation(model, a)  # the final weights are a candidate too
+            evaluate_on_validation(model, a, log.base_runs)  # the final weights are a candidate too
         selection = select_model(a, trained)
         print(selection_note(selection, a.residual_base), file=sys.stderr, flush=True)
         model = load_model(os.path.join(a.out, selection["chosen"]), device="cpu")
     save_atomic(model, os.path.join(a.out, "model.zip"))
+    policy = from_sb3(model)  # the actor as plain arrays beside it: train.evaluate runs it in the kernel
+    policy.save(os.path.join(a.out, "model" + POLICY_SUFFIX))
     if a.eval_freq:
         print(
             f"trained to {trained} steps; final evaluation on {len(TEST_SEEDS)} test seeds ...",
@@ -735,7 +786,9 @@ def _train(a: Args) -> int:
         if not figures:
             print('note: no figures in eval_final/ (pip install -e ".[plot]" for them)', file=sys.stderr)
         final = os.path.join(a.out, "eval_final")
-        runs = evaluate_model(model, a, final, seeds=list(TEST_SEEDS), figures=figures, quiet=False)
+        runs = evaluate_model(
+            policy, a, final, seeds=list(TEST_SEEDS), figures=figures, quiet=False, steps=model.num_timesteps
+        )
     write_json(
         os.path.join(a.out, "train_summary.json"),
         {

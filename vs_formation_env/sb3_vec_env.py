@@ -249,3 +249,121 @@ class FormationVecEnv(DrawsFrames, VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._slots(indices)]
+
+
+def team_shares(team_sizes, n_envs: int) -> list[int]:
+    """The formations of each team size in a :class:`MixedTeamVecEnv` of ``n_envs``: equal shares of
+    the ``n_envs * mean(team_sizes)`` robot slots, so every size trains on as many robot-steps
+    (size ``k`` gets ``round(n_envs * mean / (len(team_sizes) * k))`` formations, at least one)."""
+    mean = sum(team_sizes) / len(team_sizes)
+    return [max(1, round(n_envs * mean / (len(team_sizes) * k))) for k in team_sizes]
+
+
+class MixedTeamVecEnv(VecEnv):
+    """Teams of several sizes in one SB3 VecEnv: a :class:`FormationVecEnv` per team size over the
+    same random-field suite, their slots one after the other (the sizes in the order given).
+
+    Every formation keeps its size (a simulator's N is fixed); each size's fields are drawn from
+    the suite as for one size (:func:`~vs_formation_env.scenarios.random_field` with ``n_robots``).
+    The observation has the same size for any team (``ObsLayout`` reads the ``k_robots`` nearest
+    neighbours, padded), so one per-robot policy acts in all of them; centralised mode, whose joint
+    observation grows with N, is refused.
+
+    :param scenario: a random suite ``random_<level>_<split>``.
+    :param team_sizes: the team sizes, e.g. ``(2, 3, 4)``.
+    :param n_envs: formations' worth of robot slots, shared equally among the sizes (:func:`team_shares`).
+    :param overrides: scenario fields and :class:`EnvOptions` fields, for every size.
+
+    ``get_attr`` gives each slot its own team's value (``n_robots`` is per slot); ``set_attr`` and
+    ``env_method`` reach the teams holding the slots; ``seed(k)`` seeds slot ``q`` with ``k + q``
+    as in SB3's VecEnv.
+    """
+
+    def __init__(self, scenario="random_medium_train", team_sizes=(2, 3, 4), n_envs: int = 32, **overrides):
+        from .options import split_overrides
+        from .scenarios import RandomFieldSampler, check_team_sizes, parse_random_name
+
+        parsed = parse_random_name(scenario) if isinstance(scenario, str) else None
+        if parsed is None or parsed.seed is not None:
+            raise ValueError(
+                f"scenario must be a random suite random_<level>_<split> (a new field at each reset) for teams "
+                f"of several sizes, got {shown(scenario)}"
+            )
+        if overrides.get("centralised"):
+            raise ValueError("centralised mode's joint observation grows with N: teams of several sizes are per robot")
+        sizes = check_team_sizes(team_sizes)
+        n_envs = check_int("n_envs", n_envs, low=1)
+        scenario_kw, option_kw = split_overrides({k: v for k, v in overrides.items() if k != "centralised"})
+        self.team_sizes = sizes
+        self.teams = [
+            FormationVecEnv(
+                RandomFieldSampler(parsed.level, parsed.split, n_robots=k, **scenario_kw), n_envs=m, **option_kw
+            )
+            for k, m in zip(sizes, team_shares(sizes, n_envs), strict=True)
+        ]
+        self.offsets = np.cumsum([0] + [t.num_envs for t in self.teams])
+        first = self.teams[0]
+        self.options, self.centralised, self.render_mode = first.options, False, None
+        super().__init__(int(self.offsets[-1]), first.observation_space, first.action_space)
+
+    def _where(self, q: int) -> tuple[int, int]:
+        """Slot ``q`` as ``(team, slot within the team)``."""
+        t = int(np.searchsorted(self.offsets, q, side="right")) - 1
+        return t, q - int(self.offsets[t])
+
+    def _by_team(self, indices) -> dict[int, list[int]]:
+        """``indices`` grouped by team, as slots within each team, in order."""
+        groups: dict[int, list[int]] = {}
+        for q in self._get_indices(indices):
+            t, j = self._where(check_int("indices", q, low=0, high=self.num_envs - 1))
+            groups.setdefault(t, []).append(j)
+        return groups
+
+    def reset(self) -> VecEnvObs:
+        for t, team in enumerate(self.teams):
+            team._seeds = self._seeds[self.offsets[t] : self.offsets[t + 1]]
+            team._options = self._options[self.offsets[t] : self.offsets[t + 1]]
+        obs = np.concatenate([team.reset() for team in self.teams])
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        want = (self.num_envs, *self.action_space.shape)
+        shape = getattr(actions, "shape", None)
+        if shape != want:  # split by slots below: a wrong shape would hand robots the wrong rows
+            raise ValueError(f"actions must have shape {want}, got {shape}; nothing was stepped")
+        for t, team in enumerate(self.teams):
+            team.step_async(actions[self.offsets[t] : self.offsets[t + 1]])
+
+    def step_wait(self) -> VecEnvStepReturn:
+        results = [team.step_wait() for team in self.teams]
+        obs, rewards, dones, infos = zip(*results, strict=True)
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), [i for part in infos for i in part]
+
+    def close(self) -> None:
+        for team in self.teams:
+            team.close()
+
+    def get_images(self) -> list[np.ndarray]:
+        return []
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [v for t, js in self._by_team(indices).items() for v in self.teams[t].get_attr(attr_name, js)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set ``attr_name`` of every team (``indices`` must be None: a team's slots share it)."""
+        if indices is not None:
+            raise ValueError(f"set_attr: set {attr_name!r} without indices; every team's slots share it")
+        for team in self.teams:
+            team.set_attr(attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        return [
+            v
+            for t, js in self._by_team(indices).items()
+            for v in self.teams[t].env_method(method_name, *method_args, indices=js, **method_kwargs)
+        ]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]

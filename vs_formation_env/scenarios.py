@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import paths
+from .checks import shown
 from .config import Obstacle, Scenario, check_choice, check_int, check_number
 
 try:  # Python >= 3.11
@@ -49,6 +50,15 @@ TRIANGLE = ((0.0, 0.6), (0.0, -0.6), (-0.6, 0.0))
 DIAMOND = ((0.6, 0.0), (0.0, 0.6), (-0.6, 0.0), (0.0, -0.6))
 #: Set 3's two-robot formation [choice]: side by side.
 PAIR = ((0.0, 0.6), (0.0, -0.6))
+
+
+def team_offsets(n: int) -> tuple:
+    """The formation offsets ``(x_i, y_i)`` of a team of ``n`` robots (the virtual structure's
+    place-holders, eq. 3): set 3's pair (2), triangle (3) and diamond (4), and beyond those
+    :func:`polygon_formation` of the same 0.6 m radius. The random fields and set 3 use it."""
+    n = check_int("n_robots", n, low=1)
+    return {2: PAIR, 3: TRIANGLE, 4: DIAMOND}.get(n) or polygon_formation(n, 0.6)
+
 
 SMALL = dict(r=0.2, R=0.3)
 LARGE = dict(r=0.5, R=0.8)
@@ -108,7 +118,7 @@ def paper_set3(n_robots: int = 3) -> Scenario:
     """Set 3: the S-shaped path (10 m x 10 m), four obstacles, law P2; ``n_robots``
     2 (side by side), 3 (triangle) or 4 (diamond)."""
     n_robots = check_choice("n_robots", n_robots, (2, 3, 4))
-    offsets = {2: PAIR, 3: TRIANGLE, 4: DIAMOND}[n_robots]
+    offsets = team_offsets(n_robots)
     return Scenario(
         name=f"paper_set3_n{n_robots}",
         path=paths.paper_set3(),
@@ -168,6 +178,11 @@ LEVELS = {
     ),
 }
 
+#: The largest team a random field takes (``n_robots``): on the 0.6 m circle of :func:`team_offsets`
+#: eight robots stand 0.46 m from their neighbours, outside each other's detection radius (0.3 m),
+#: and the field's start clearance (1.5 m beyond an obstacle's R) still holds the team.
+MAX_TEAM = 8
+
 #: Seeds of the random-field suite: training [0, 1e6), testing [1e6, 2e6), validation [2e6, 3e6); disjoint.
 SPLITS = {"train": (0, 1_000_000), "test": (1_000_000, 2_000_000), "val": (2_000_000, 3_000_000)}
 #: The documented test seeds learned policies are compared on (per level).
@@ -177,7 +192,7 @@ VALIDATION_SEEDS = tuple(range(2_000_000, 2_000_100))
 
 
 @_overridable
-def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> Scenario:
+def random_field(level: str = "medium", seed: int = 0, split: str = "train", n_robots: int | None = None) -> Scenario:
     """A seeded random task: a random line/arc path, random obstacles beside it.
 
     The same ``(level, seed)`` always gives the same scenario; ``seed`` must lie
@@ -186,8 +201,13 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> 
     In the ``dynamic`` level a share of the obstacles swing across the path
     (amplitude :data:`SWING_AMPLITUDE`, period :data:`SWING_PERIOD`, random phase),
     and the level's :data:`DYNAMIC_WORLD` options are on.
+
+    ``n_robots`` (default: the level's) sets the team size, in the formation of
+    :func:`team_offsets`; the field is the same for any team size (the draws do not depend on it),
+    so a policy can be tested on teams it was not trained with on the same fields.
     """
     check_choice("level", level, tuple(LEVELS))
+    team = LEVELS[level].n_robots if n_robots is None else check_int("n_robots", n_robots, low=1, high=MAX_TEAM)
     check_choice("split", split, tuple(SPLITS))
     lo, hi = SPLITS[split]
     seed = check_int("seed", seed, low=lo, high=hi - 1)
@@ -200,7 +220,7 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train") -> 
         else:
             moves.append(("arc", float(rng.uniform(1.2, 2.5)), float(rng.choice([-1, 1]) * rng.uniform(45, 120))))
     path = paths.piecewise((0.0, 0.0), 0.0, [("line", 1.0)] + moves, 0.2)
-    offsets = TRIANGLE if lv.n_robots == 3 else DIAMOND
+    offsets = team_offsets(team)
     start = path.evaluate(0.0)[0]
     obstacles: list[Obstacle] = []
     tries = 0
@@ -259,6 +279,16 @@ def swinging(o: Obstacle, path: paths.Path, amplitude: float, period: float, pha
         period=float(period),
         phase=float(phase),
     )
+
+
+def check_team_sizes(team_sizes) -> tuple[int, ...]:
+    """``team_sizes`` as a tuple of distinct team sizes in ``[1, MAX_TEAM]``, or a ValueError."""
+    if isinstance(team_sizes, (str, bytes)) or not hasattr(team_sizes, "__iter__"):
+        raise ValueError(f"team_sizes must be a list of team sizes, e.g. (2, 3, 4), got {shown(team_sizes)}")
+    sizes = tuple(check_int("team_sizes", k, low=1, high=MAX_TEAM) for k in team_sizes)
+    if not sizes or len(set(sizes)) != len(sizes):
+        raise ValueError(f"team_sizes must be distinct team sizes, at least one, got {shown(team_sizes)}")
+    return sizes
 
 
 class RandomFieldSampler:
