@@ -18,8 +18,9 @@ registered name or ``module:callable``, as ``baselines.evaluate`` takes) and
 ``--model`` add entries; ``--no-defaults`` keeps only ``c1`` and ``zero``, which
 every score needs.
 
-Every run gets a normalised score on its seed, ``(F_zero - F) / (F_zero - F_c1)``
-(0: standing still, 1: the paper's controller, higher is better), clipped to
+Every run gets a normalised score on its seed, ``ln(F_zero / F) / ln(F_zero / F_c1)``
+(``--score linear``: ``(F_zero - F) / (F_zero - F_c1)``; both 0: standing still, 1: the paper's
+controller, higher is better), clipped to
 ``SCORE_RANGE``; a seed where C1 does no better than standing still has no scale
 and is left out of every policy's score (counted). Aggregates with rliable: IQM,
 median and mean with 95% stratified-bootstrap intervals over levels x seeds,
@@ -51,7 +52,7 @@ import numpy as np
 import vs_formation_env as vfe
 from train.export import POLICY_SUFFIX, exported_beside
 from train.policy import CheckpointError, LearnedPolicy, env_options, missing_extra, read_config
-from vs_formation_env.config import Scenario
+from vs_formation_env.config import Scenario, check_choice
 from vs_formation_env.io import FolderError, folder_lock, replaced_folder, write_json, write_text
 from vs_formation_env.metrics import TRAJECTORY_HASH
 from vs_formation_env.mlp import MlpPolicy
@@ -67,7 +68,7 @@ from vs_formation_env.scenarios import (
 
 from . import stats
 from .evaluate import _interval, _num, _p_value, _Progress, check_out, check_policy, parse_seeds, run_job
-from .jobs import Job, UsageError
+from .jobs import CommaListParser, Job, UsageError
 
 SCHEMA, SCHEMA_VERSION = "vs-formation-env/suite", 1
 
@@ -81,8 +82,16 @@ SCRIPTED = ("c1", "c1_escape", "c2", "zero")
 REFERENCE, FLOOR = "c1", "zero"
 #: The policies the probability of improvement is taken over.
 IMPROVEMENT_OVER = ("c1", "c1_escape")
-#: Normalised scores are clipped to this range (a singular C2 run, F ~ 1e25, scores about -1e23).
+#: Normalised scores are clipped to this range (a singular C2 run, F ~ 1e25, scores about -1e23 in
+#: the linear form and -27 in the log form on the medium level).
 SCORE_RANGE = (-10.0, 10.0)
+#: The forms of the normalised score (``--score``; :func:`normalised_score`), the default first.
+SCORES = ("log", "linear")
+#: How each form is written in suite.md.
+SCORE_FORMULAS = {
+    "log": "ln(F_zero / F) / ln(F_zero / F_c1)",
+    "linear": "(F_zero - F) / (F_zero - F_c1)",
+}
 #: ``--quick``: the first test seeds only.
 QUICK_SEEDS = TEST_SEEDS[:10]
 #: Thresholds of the performance profiles (normalised score).
@@ -485,20 +494,36 @@ def run_plan(plan: Plan, quiet: bool = False) -> list[dict]:
 
 
 # ---- scores ----------------------------------------------------------------------------------
-def normalised_score(f, f_zero, f_c1) -> tuple[float | None, str]:
-    """``(score, status)`` of a run's F_obj integral ``f`` against the same seed's references.
+def normalised_score(f, f_zero, f_c1, kind: str = "log") -> tuple[float | None, str]:
+    """``(score, status)`` of a run's F_obj integral ``f`` against the same seed's references:
+    ``f_zero`` of ``zero`` (standing still) and ``f_c1`` of ``c1`` (the paper's controller). Both
+    forms give 0 to standing still and 1 to C1, and more to less F_obj:
 
-    The score is ``(f_zero - f) / (f_zero - f_c1)`` clipped to :data:`SCORE_RANGE` (status
-    ``"clipped"`` when that changed it, or when ``f`` is missing or not finite: the range's low
-    end). A seed where C1 does no better than standing still (``f_zero <= f_c1``, which includes a
-    zero denominator, or a reference that is not finite) has no scale: ``(None, "no_scale")``.
+    * ``"log"`` (the default): ``ln(f_zero / f) / ln(f_zero / f_c1)``, the share of C1's
+      improvement over standing still in orders of magnitude. Halving C1's F_obj adds
+      ``ln 2 / ln(f_zero / f_c1)`` (0.38 on the medium level, where standing still costs about six
+      times C1's F_obj), whatever the level's scale.
+    * ``"linear"``: ``(f_zero - f) / (f_zero - f_c1)``, the share of C1's improvement in F_obj
+      itself. Above 1 it is bounded by ``f_zero / (f_zero - f_c1)`` (1.2 on medium): it compresses
+      what a policy better than C1 gains into a few hundredths.
+
+    Clipped to :data:`SCORE_RANGE` (status ``"clipped"`` when that changed it, or when ``f`` is
+    missing or not finite: the range's low end). A seed where C1 does no better than standing still
+    (``f_zero <= f_c1``, which includes a zero denominator, or a reference that is not finite, or for
+    the log form ``f_c1 <= 0``) has no scale: ``(None, "no_scale")``.
     """
+    check_choice("score", kind, SCORES)
     low, high = SCORE_RANGE
-    if not (_finite(f_zero) and _finite(f_c1)) or f_zero <= f_c1:
+    if not (_finite(f_zero) and _finite(f_c1)) or f_zero <= f_c1 or (kind == "log" and f_c1 <= 0.0):
         return None, "no_scale"
     if not _finite(f):
         return low, "clipped"
-    raw = (f_zero - f) / (f_zero - f_c1)
+    if kind == "log":
+        if f <= 0.0:  # no cost at all: infinitely many orders of magnitude below C1's
+            return high, "clipped"
+        raw = math.log(f_zero / f) / math.log(f_zero / f_c1)
+    else:
+        raw = (f_zero - f) / (f_zero - f_c1)
     if not math.isfinite(raw) or raw < low or raw > high:
         return (low if not math.isfinite(raw) or raw < low else high), "clipped"
     return raw, "scored"
@@ -512,8 +537,8 @@ def _key(r: dict) -> tuple:
     return (r["policy"], r["level"], r["option"], r["severity"], r["seed"])
 
 
-def score_runs(records: list[dict]) -> None:
-    """Give every record its ``score`` and ``status`` (:func:`normalised_score`), in place, against
+def score_runs(records: list[dict], kind: str = "log") -> None:
+    """Give every record its ``score`` and ``status`` (:func:`normalised_score` of form ``kind``), in place, against
     the ``c1`` and ``zero`` runs on the same seed of the same level (a robustness point: of its
     level's off point, the paper's world). A run without both references is a UsageError."""
     f = {_key(r): r["metrics"]["f_obj_integral"] for r in records}
@@ -525,7 +550,7 @@ def score_runs(records: list[dict]) -> None:
                 f"policy {r['policy']!r} on {r['level']} seed {r['seed']} has no {' or '.join(missing)} run on the "
                 "same seed to be scored against"
             )
-        r["score"], r["status"] = normalised_score(r["metrics"]["f_obj_integral"], refs[0], refs[1])
+        r["score"], r["status"] = normalised_score(r["metrics"]["f_obj_integral"], refs[0], refs[1], kind)
 
 
 # ---- the summary ------------------------------------------------------------------------------
@@ -843,8 +868,9 @@ def suite_markdown(doc: dict, figures: list[str]) -> str:
             f"**Quick run (`--quick`): {n_seeds} test seeds per random level, not the documented 100; "
             "the intervals are wide and the table is a smoke test, not a result to cite.**\n"
         )
+    formula = SCORE_FORMULAS[cfg.get("score", "linear")]  # a suite.json from before the log form: linear
     lines.append(
-        f"Normalised score of a run: (F_zero - F) / (F_zero - F_c1) on its seed, where F is the run's F_obj "
+        f"Normalised score of a run: {formula} on its seed, where F is the run's F_obj "
         f"integral and F_zero, F_c1 those of `zero` (standing still) and `c1` (the paper's controller) on the "
         f"same seed: 0 = standing still, 1 = C1, higher is better; clipped to [{low:g}, {high:g}]. Random levels: "
         f"test seeds {_seed_text(cfg['seeds'])} ({n_seeds} a level); the paper's sets: one run each (a fixed "
@@ -1191,7 +1217,8 @@ def read_results(folders: list[str]) -> tuple[dict, list[Entry], list[dict]]:
 
 # ---- the CLI ----------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = CommaListParser(
+        comma_flags=("--seeds", "--levels"),
         prog="python -m baselines.suite",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -1217,6 +1244,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--from", dest="sources", nargs="+", metavar="DIR", help="read earlier suite folders instead of running"
+    )
+    ap.add_argument(
+        "--score",
+        choices=SCORES,
+        default=SCORES[0],
+        help="the normalised score's form: log, ln(F_zero/F) / ln(F_zero/F_c1), or linear, (F_zero - F) / "
+        "(F_zero - F_c1); both 0 for standing still and 1 for C1 (default: log; docs/suite.md says why)",
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
@@ -1253,7 +1287,7 @@ def _main(args, argv, state: dict) -> int:
             if given:
                 raise UsageError(f"--from reads earlier results; it cannot be combined with {', '.join(given)}")
             config, entries, records = read_results(args.sources)
-            score_runs(records)  # a run without its references is bad input: before anything is written
+            score_runs(records, args.score)  # a run without its references is bad input: before anything is written
             plan = None
         else:
             plan = make_plan(args, say=_say)
@@ -1273,11 +1307,12 @@ def _main(args, argv, state: dict) -> int:
                     "levels": plan.levels,
                     "robustness": plan.robustness,
                 }
-                score_runs(records)
+                score_runs(records, args.score)
             from importlib.metadata import version
 
             config.update(
                 command=command,
+                score=args.score,
                 score_range=list(SCORE_RANGE),
                 bootstrap={
                     "library": f"rliable {version('rliable')}",

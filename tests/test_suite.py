@@ -34,21 +34,51 @@ def entries(*names):
 
 
 def summary(runs, levels, *names):
-    suite.score_runs(runs)
+    suite.score_runs(runs, "linear")  # the hand-computed cases below are in the linear form
     return suite.summarise(entries(*names), runs, levels, reps=200)
 
 
 # ---- the score ---------------------------------------------------------------------------------
-def test_normalised_score_hand_cases():
-    assert suite.normalised_score(30.0, 1000.0, 30.0) == (1.0, "scored")  # C1 itself
-    assert suite.normalised_score(1000.0, 1000.0, 30.0) == (0.0, "scored")  # standing still
-    assert suite.normalised_score(515.0, 1000.0, 30.0) == (0.5, "scored")
-    assert suite.normalised_score(1e25, 1000.0, 30.0) == (-10.0, "clipped")  # a singular C2 run
-    assert suite.normalised_score(None, 1000.0, 30.0) == (-10.0, "clipped")
-    assert suite.normalised_score(float("nan"), 1000.0, 30.0) == (-10.0, "clipped")
-    assert suite.normalised_score(0.0, 10.0, 9.9) == (10.0, "clipped")  # 100 times C1's gain
-    assert suite.normalised_score(5.0, 30.0, 30.0) == (None, "no_scale")  # denominator 0
-    assert suite.normalised_score(5.0, 30.0, 1e23) == (None, "no_scale")  # C1 worse than standing still
+def test_linear_score_hand_cases():
+    def score(*args):
+        return suite.normalised_score(*args, kind="linear")
+
+    assert score(30.0, 1000.0, 30.0) == (1.0, "scored")  # C1 itself
+    assert score(1000.0, 1000.0, 30.0) == (0.0, "scored")  # standing still
+    assert score(515.0, 1000.0, 30.0) == (0.5, "scored")
+    assert score(1e25, 1000.0, 30.0) == (-10.0, "clipped")  # a singular C2 run
+    assert score(None, 1000.0, 30.0) == (-10.0, "clipped")
+    assert score(float("nan"), 1000.0, 30.0) == (-10.0, "clipped")
+    assert score(0.0, 10.0, 9.9) == (10.0, "clipped")  # 100 times C1's gain
+    assert score(5.0, 30.0, 30.0) == (None, "no_scale")  # denominator 0
+    assert score(5.0, 30.0, 1e23) == (None, "no_scale")  # C1 worse than standing still
+
+
+def test_log_score_hand_cases():
+    score = suite.normalised_score  # the default form
+    assert score(30.0, 1000.0, 30.0) == (1.0, "scored")  # C1 itself
+    assert score(1000.0, 1000.0, 30.0) == (0.0, "scored")  # standing still
+    half_way = np.sqrt(1000.0 * 30.0)  # half of C1's gain in orders of magnitude
+    assert score(half_way, 1000.0, 30.0)[0] == pytest.approx(0.5, abs=1e-12)
+    assert score(15.0, 1000.0, 30.0)[0] == pytest.approx(1 + np.log(2) / np.log(1000 / 30), abs=1e-12)
+    assert score(1e25, 1000.0, 30.0) == (-10.0, "clipped")  # a singular C2 run: ln(1e-22) / ln(33) = -14.5
+    assert score(None, 1000.0, 30.0) == (-10.0, "clipped")
+    assert score(0.0, 1000.0, 30.0) == (10.0, "clipped")  # no cost at all
+    assert score(5.0, 30.0, 30.0) == (None, "no_scale")
+    assert score(5.0, 30.0, 0.0) == (None, "no_scale")  # C1 at no cost: no orders of magnitude to scale by
+    with pytest.raises(ValueError, match="score must be one of"):
+        score(5.0, 30.0, 10.0, kind="ratio")
+
+
+def test_the_log_form_keeps_what_the_linear_form_compresses_above_c1():
+    # the medium level's scale: standing still costs about six times C1's F_obj (1380 against 221)
+    zero, c1 = 1380.0, 221.0
+    linear = [suite.normalised_score(f, zero, c1, kind="linear")[0] for f in (221.0, 110.5, 22.1)]
+    log = [suite.normalised_score(f, zero, c1)[0] for f in (221.0, 110.5, 22.1)]
+    assert linear[0] == log[0] == 1.0
+    # half and a tenth of C1's F_obj: 1.095 and 1.171 linear (bounded by 1380 / 1159 = 1.19), 1.378 and 2.257 log
+    assert linear[1] == pytest.approx(1.0953, abs=1e-4) and linear[2] == pytest.approx(1.1716, abs=1e-4)
+    assert log[1] == pytest.approx(1.3784, abs=1e-4) and log[2] == pytest.approx(2.2571, abs=1e-4)
 
 
 def test_c1_scores_one_and_zero_scores_zero_on_every_level_by_construction():
