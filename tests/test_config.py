@@ -49,7 +49,7 @@ def test_bad_scenario_values_name_the_field(change, match):
 
 def test_unknown_override_lists_the_valid_keys():
     sc = Scenario(**BASE)
-    with pytest.raises(ValueError, match="unknown key\\(s\\) \\['dtt'\\]; valid keys: .*dt"):
+    with pytest.raises(ValueError, match="unknown key\\(s\\) \\['dtt'\\] \\(did you mean 'dt'\\?\\); valid keys: .*dt"):
         sc.replace(dtt=0.1)
     with pytest.raises(ValueError, match="unknown key"):
         Scenario.from_dict({**BASE, "colour": 1})

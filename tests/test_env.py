@@ -219,7 +219,9 @@ def test_out_of_range_actions_are_clipped():
 
 
 def test_bad_constructor_and_reset_arguments():
-    with pytest.raises(ValueError, match="unknown key\\(s\\) \\['dtt'\\]; valid keys: .*action_mode"):
+    with pytest.raises(
+        ValueError, match="unknown key\\(s\\) \\['dtt'\\] \\(did you mean 'dt'\\?\\); valid keys: .*action_mode"
+    ):
         vfe.parallel_env("paper_set1", dtt=0.1)
     with pytest.raises(ValueError, match="action_mode must be one of"):
         vfe.parallel_env("paper_set1", action_mode="torque")

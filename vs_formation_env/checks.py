@@ -11,6 +11,8 @@ it, takes them from here.
 
 from __future__ import annotations
 
+import difflib
+
 import math
 import reprlib
 from collections.abc import Mapping
@@ -164,7 +166,14 @@ def check_choice(name: str, value: Any, choices: tuple) -> Any:
 
 
 def reject_unknown(where: str, given: Mapping, allowed) -> None:
-    """A ValueError naming ``where``, the keys of ``given`` not in ``allowed`` and the valid keys."""
+    """A ValueError naming ``where``, the keys of ``given`` not in ``allowed`` (each with the valid
+    key it most resembles, where one is close: a typo) and the valid keys."""
     unknown = sorted(map(str, set(given) - set(allowed)))
     if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; valid keys: {', '.join(sorted(allowed))}")
+        valid = sorted(map(str, allowed))
+        close = {k: m[0] for k in unknown if (m := difflib.get_close_matches(k, valid, n=1))}
+        if len(unknown) == 1 and close:
+            guess = f" (did you mean {close[unknown[0]]!r}?)"
+        else:
+            guess = f" (did you mean {', '.join(f'{v!r} for {k!r}' for k, v in close.items())}?)" if close else ""
+        raise ValueError(f"{where}: unknown key(s) {unknown}{guess}; valid keys: {', '.join(valid)}")
