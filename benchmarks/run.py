@@ -2,6 +2,7 @@
 
     python benchmarks/run.py                # every figure (about 2 min); writes benchmarks/results.json
     python benchmarks/run.py --quick        # the same figures from shorter blocks, under 2 minutes
+                                            # (into benchmarks/results-scratch.json: not the committed file)
     python benchmarks/run.py --contended    # adds B = 1024 and training speed beside two busy processes
     python benchmarks/run.py --scaling      # adds cost per env-step over N robots x M obstacles
     python benchmarks/run.py --readme       # rewrites the speed table of docs/speed.md from results.json
@@ -44,6 +45,8 @@ import vs_formation_env as vfe  # noqa: E402
 from vs_formation_env.io import write_json  # noqa: E402
 
 RESULTS = HERE / "results.json"
+#: Where a --quick run, or a run with a peer missing, writes by default (not committed: .gitignore).
+SCRATCH = HERE / "results-scratch.json"
 SPEED_PAGE = HERE.parent / "docs" / "speed.md"  # the page whose table --readme rewrites
 START, END = "<!-- speed table: benchmarks/run.py --readme -->", "<!-- end of speed table -->"
 
@@ -373,6 +376,12 @@ def machine() -> dict:
     }
 
 
+def results_path(quick: bool, rows: list[dict]) -> pathlib.Path:
+    """Where a run writes without ``--out``: the committed :data:`RESULTS` only for a full run with
+    every peer measured; a ``--quick`` run, or one with a skipped row, writes :data:`SCRATCH`."""
+    return SCRATCH if quick or any("skipped" in r for r in rows) else RESULTS
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
@@ -381,9 +390,15 @@ def main(argv=None) -> int:
     ap.add_argument("--contended", action="store_true", help="also measure beside two busy processes")
     ap.add_argument("--scaling", action="store_true", help="also measure cost over N robots x M obstacles")
     ap.add_argument("--readme", action="store_true", help="only rewrite the table of docs/speed.md from results.json")
-    ap.add_argument("--out", default=str(RESULTS), help="where to write the results (default: %(default)s)")
+    ap.add_argument(
+        "--out",
+        help=f"where to write the results (default: {RESULTS.relative_to(HERE.parent)} for a full run with "
+        f"every peer; a --quick run, or one with a peer missing, writes {SCRATCH.relative_to(HERE.parent)} "
+        "instead, so the committed figures are replaced only by a run of the same kind)",
+    )
     args = ap.parse_args(argv)
     if args.readme:
+        args.out = args.out or str(RESULTS)
         write_readme(json.loads(pathlib.Path(args.out).read_text()))
         print(f"{SPEED_PAGE.relative_to(HERE.parent)}: speed table rewritten from {args.out}")
         return 0
@@ -447,6 +462,11 @@ def main(argv=None) -> int:
         if _have("matplotlib"):
             scaling_plot(grid, HERE.parent / "docs" / "scaling.png")
     results["seconds"] = round(time.perf_counter() - t_start, 1)
+    if args.out is None:
+        args.out = str(results_path(q, rows))
+        if args.out != str(RESULTS):
+            why = "--quick" if q else "a peer is missing"
+            print(f"{why}: writing {args.out}, not the committed {RESULTS.name}", flush=True)
     write_json(args.out, results)
     print()
     print(render(results), end="")

@@ -43,3 +43,12 @@ def test_a_missing_peer_is_a_skipped_row_not_a_number(run):
     }
     text = run.render(results)
     assert "--quick" in text and "| one ParallelEnv | skipped: mpe2 not installed | | |" in text
+
+
+def test_only_a_full_run_with_every_peer_replaces_the_committed_results(run):
+    measured, skipped = {"what": "a", "ours": 1.0}, {"what": "b", "skipped": "vmas not installed"}
+    assert run.results_path(False, [measured]) == run.RESULTS == ROOT / "benchmarks" / "results.json"
+    assert run.results_path(True, [measured]) == run.SCRATCH  # --quick
+    assert run.results_path(False, [measured, skipped]) == run.SCRATCH  # a peer missing
+    ignored = (ROOT / ".gitignore").read_text().splitlines()
+    assert str(run.SCRATCH.relative_to(ROOT)) in ignored

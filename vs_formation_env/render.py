@@ -235,6 +235,11 @@ def save_animation(frames, path: str, fps: int = 20) -> None:
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".gif", ".mp4"):
         raise ValueError(f"animation path must end in .gif or .mp4, got {path!r}")
+    if ext == ".mp4":
+        import importlib.util
+
+        if importlib.util.find_spec("imageio_ffmpeg") is None:
+            raise ImportError('writing MP4 needs ffmpeg (imageio-ffmpeg): pip install -e ".[video]", or write a .gif')
     from .io import atomic_path
 
     with atomic_path(path) as tmp:
