@@ -520,10 +520,17 @@ def test_selection_takes_the_lowest_passing_mean_on_the_validation_seeds(tmp_pat
     assert [c["passes"] for c in sel["candidates"]] == [True, False, False, True]
     assert sel["validation_seeds"] == [2000000, 2000009]
     assert json.loads((tmp_path / "eval" / "selection.json").read_text()) == sel
-    # nothing passes: the final weights
+    # nothing passes: the fewest collision runs, then unfinished runs, then the lowest mean
     args = residual_ppo.Args(out=str(tmp_path / "none"))
     _evaluation(tmp_path / "none", 100, 1.0, collisions=3)
-    sel = residual_ppo.select_model(args, 100)
+    _evaluation(tmp_path / "none", 200, 9.0, collisions=1, unfinished=4)
+    _evaluation(tmp_path / "none", 300, 8.0, collisions=1, unfinished=4)  # as safe, lower mean
+    _evaluation(tmp_path / "none", 400, 2.0, collisions=2)
+    sel = residual_ppo.select_model(args, 400)
+    assert sel["chosen"] == os.path.join("eval", "step_300", "model.zip") and sel["chosen_steps"] == 300
+    assert not any(c["passes"] for c in sel["candidates"])
+    # no evaluation at all: the final weights
+    sel = residual_ppo.select_model(residual_ppo.Args(out=str(tmp_path / "empty")), 100)
     assert sel["chosen"] == os.path.join("checkpoints", "last.zip") and sel["chosen_steps"] == 100
 
 

@@ -27,6 +27,7 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import math
 import os
 import shutil
 import signal
@@ -150,7 +151,8 @@ class Args:
     """Make ``model.zip`` the evaluated weights (each periodic evaluation's, and the final ones) that
     pass on the validation seeds (no collision run, no more unfinished runs than the base controller) with the lowest
     mean F_obj integral, instead of the final weights (``checkpoints/last.zip``); ``eval/selection.json``
-    says which and why. Needs ``--eval-freq``."""
+    says which and why (when none passes: the fewest collision runs, then unfinished runs, then the
+    lowest mean). Needs ``--eval-freq``."""
     out: str = "runs/residual_ppo"
     """Output folder."""
     resume: bool = False
@@ -665,7 +667,8 @@ def selection_note(selection: dict, base: str) -> str:
         return f"{chosen}, chosen on the validation seeds (eval/selection.json)"
     return (
         f"{chosen}, the fallback: no evaluated weights passed (each had a collision run or more unfinished "
-        f"runs than {base}; eval/selection.json)"
+        f"runs than {base}), so the fewest collision runs, then unfinished runs, then the lowest mean "
+        "(eval/selection.json)"
     )
 
 
@@ -687,15 +690,25 @@ def select_model(a: Args, steps: int) -> dict:
             candidates.append({**verdict, "weights": os.path.relpath(weights, a.out)})
     candidates.sort(key=lambda c: c["steps"])
     passing = [c for c in candidates if c["passes"]]
-    chosen = min(passing, key=lambda c: c["f_obj_mean"]) if passing else None
+
+    def mean(c):  # None where every run's F_obj overflowed: last
+        return math.inf if c["f_obj_mean"] is None else c["f_obj_mean"]
+
+    if passing:
+        chosen = min(passing, key=mean)
+    else:  # e.g. the dynamic level, where no policy avoids every collision: the safest, then the best
+        chosen = min(candidates, key=lambda c: (c["collision_runs"], c["unfinished_runs"], mean(c)), default=None)
     selection = {
         "rule": "lowest mean F_obj integral on the validation seeds among evaluations with no collision run "
-        f"and no more unfinished runs than the base controller ({a.residual_base}); the final weights if none passes",
+        f"and no more unfinished runs than the base controller ({a.residual_base}); if none passes, the "
+        "evaluation with the fewest collision runs, then unfinished runs, then the lowest mean; the final "
+        "weights if there is no evaluation",
         "validation_seeds": [VALIDATION_SEEDS[0], VALIDATION_SEEDS[a.eval_seeds - 1]],
         "chosen": chosen["weights"] if chosen else os.path.join("checkpoints", "last.zip"),
         "chosen_steps": chosen["steps"] if chosen else steps,
         "candidates": candidates,
     }
+    os.makedirs(root, exist_ok=True)
     write_json(os.path.join(root, "selection.json"), selection)
     return selection
 
