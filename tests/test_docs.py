@@ -350,6 +350,7 @@ def test_the_readme_links_every_page_of_the_site():
 OUTPUT_NAMES = {
     "results.json",
     "benchmarks/results.json",
+    "benchmarks/results-scratch.json",  # what a --quick benchmark writes (ignored by git)
     "results.csv",
     "summary.md",
     "paper_report.md",
