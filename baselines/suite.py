@@ -95,7 +95,7 @@ SCORE_FORMULAS = {
 #: ``--quick``: the first test seeds only.
 QUICK_SEEDS = TEST_SEEDS[:10]
 #: Thresholds of the performance profiles (normalised score).
-PROFILE_TAUS = tuple(np.round(np.linspace(-1.0, 3.0, 81), 10).tolist())
+PROFILE_TAUS = tuple(np.round(np.linspace(-1.0, 5.0, 121), 10).tolist())
 #: The folder of the shipped models (present in a checkout of the repository).
 MODELS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "models")
 #: The metrics kept per run of a robustness point, with its ``trajectory_hash`` (a suite run keeps all).
@@ -1211,6 +1211,7 @@ def read_results(folders: list[str]) -> tuple[dict, list[Entry], list[dict]]:
         "levels": levels,
         "robustness": any(c.get("robustness") for c in configs),
         "sources": [os.path.abspath(f) for f in folders],
+        "ran_by": [c.get("command") for c in configs],  # the commands that ran the runs read here
     }
     return config, list(entries.values()), list(records.values())
 
