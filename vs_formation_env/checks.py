@@ -12,7 +12,6 @@ it, takes them from here.
 from __future__ import annotations
 
 import difflib
-
 import math
 import reprlib
 from collections.abc import Mapping

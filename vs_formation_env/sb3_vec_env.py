@@ -320,7 +320,7 @@ class MixedTeamVecEnv(VecEnv):
         return groups
 
     def reset(self) -> VecEnvObs:
-        for t, team in enumerate(self.teams):
+        for t, team in enumerate(self.teams):  # each team's slots keep the seeds and options SB3 set for them
             team._seeds = self._seeds[self.offsets[t] : self.offsets[t + 1]]
             team._options = self._options[self.offsets[t] : self.offsets[t + 1]]
         obs = np.concatenate([team.reset() for team in self.teams])
