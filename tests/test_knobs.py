@@ -59,6 +59,7 @@ DOCUMENTED_DEFAULTS = {
         "trapped_starts": 0.0,
         "curriculum": "",
         "curriculum_steps": 1_000_000,
+        "team_sizes": [],  # added later: the level's own team, as the documented run had
         "seed": 0,
         "checkpoint_freq": 100_000,
         "eval_freq": 500_000,
