@@ -260,7 +260,17 @@ def test_leftovers_of_a_killed_swap_are_recovered_at_the_next_start_and_said(tmp
     assert capsys.readouterr().err == ""
 
 
-def test_ctrl_c_in_evaluate_is_one_line_and_the_folder_is_old_or_whole(tmp_path, monkeypatch, capsys):
+@pytest.fixture
+def ctrl_c_raises():
+    """SIGINT as a terminal's Ctrl-C reaches a program: Python's KeyboardInterrupt. A pytest-xdist
+    worker may have inherited SIGINT ignored (its controller handles Ctrl-C), which would swallow
+    the signal this test raises."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_ctrl_c_in_evaluate_is_one_line_and_the_folder_is_old_or_whole(tmp_path, monkeypatch, capsys, ctrl_c_raises):
     from baselines import evaluate
     from vs_formation_env import io
 

@@ -361,8 +361,14 @@ def test_a_signal_leaves_a_usable_checkpoint(tmp_path, sig, code, word):
         "--out",
         out,
     ]
+    # a pytest-xdist worker may run with SIGINT ignored, which a child inherits (and Python then
+    # installs no KeyboardInterrupt for it): the child starts with Ctrl-C as a terminal gives it
     proc = subprocess.Popen(
-        cmd, stderr=subprocess.PIPE, text=True, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        cmd,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.time() + 120
     while not os.path.exists(os.path.join(out, "tb")) and time.time() < deadline:
