@@ -65,9 +65,24 @@ import hashlib
 import math
 
 import numpy as np
+from numba import prange
 
-from ._jit import Bound, jit
-from .record import REWARD_TERMS, T_S, StepRecord
+from ._jit import Bound, bound_pair, jit, jit_parallel, pick_bound
+from .record import (
+    R_CLEAR_OBS,
+    R_CLEAR_OBS_BODY,
+    R_CLEAR_ROB_BODY,
+    R_E,
+    R_FAILED,
+    R_GAMMA_OBS,
+    R_XD,
+    R_YD,
+    REWARD_TERMS,
+    T_AT_END,
+    T_FOBJ,
+    T_S,
+    StepRecord,
+)
 
 METRIC_NAMES = (
     "f_obj_integral",
@@ -164,6 +179,154 @@ class TrajectoryHash:
         return hashlib.blake2b(data, digest_size=16).hexdigest()
 
 
+# ---- the per-step fold, compiled --------------------------------------------------------------
+@jit
+def _numpy_sum(a):
+    """``a.sum()`` of a 1-D float64 array, bit for bit as NumPy adds one (its pairwise summation: in
+    order below 8 numbers, else 8 interleaved partial sums per block of at most 128, halves above),
+    so that a mean over robots is the number NumPy gave for it."""
+    n = a.shape[0]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n > 128:
+        half = n // 2
+        half -= half % 8
+        return _numpy_sum(a[:half]) + _numpy_sum(a[half:])
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@jit
+def _max(a, b):
+    """``np.maximum(a, b)``: NaN if either is."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a >= b else b
+
+
+@jit
+def _min(a, b):
+    """``np.minimum(a, b)``: NaN if either is."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a <= b else b
+
+
+@jit_parallel
+def _update_kernel(
+    ids, robot, team, collided, pose, action, t, dt, terms, cost, scored, tol2, trap_window, trap_progress,
+    f_int, form2, track2, effort, time, count, off, f_max, form_max, clear, clear_body, clear_rob, s_now,
+    collisions, in_collision, far_for, completion, returns, cost_sum, scored_now, steps, held_cum, ring_dist, ring_held,
+    trapped, trapped_time,
+):  # fmt: skip
+    """Fold one step's record into the metrics of the envs ``ids``: the arrays of
+    :meth:`EpisodeMetrics.update`, the definitions of the module docstring. Every env is independent,
+    and each sum over robots is added in NumPy's order (:func:`_numpy_sum`)."""
+    n_robots, n_terms = robot.shape[1], returns.shape[1]
+    size = ring_dist.shape[0]
+    for q in prange(ids.shape[0]):
+        b = ids[q]
+        h = dt[b]
+        if scored:
+            for j in range(n_terms):
+                acc = 0.0
+                for i in range(n_robots):
+                    acc += terms[b, i, j]
+                returns[b, j] += acc
+            cost_sum[b] += _numpy_sum(cost[b])
+            scored_now[b] = True
+        f = team[b, T_FOBJ]
+        f_int[b] += f * h
+        f_max[b] = _max(f_max[b], f)
+        dist2 = np.empty(n_robots)
+        track = np.empty(n_robots)
+        squares = np.empty(2 * n_robots)
+        d2_max = -np.inf
+        c_obs, c_body, c_rob = np.inf, np.inf, np.inf
+        entered = 0
+        far_any = False
+        for i in range(n_robots):
+            ex = robot[b, i, R_XD] - pose[b, i, 0]
+            ey = robot[b, i, R_YD] - pose[b, i, 1]
+            d2 = ex * ex + ey * ey
+            e = robot[b, i, R_E]
+            if robot[b, i, R_FAILED] != 0.0:  # a failed robot leaves the formation metrics (not its collisions)
+                d2, e = 0.0, 0.0
+            dist2[i], track[i] = d2, e
+            d2_max = _max(d2_max, d2)
+            squares[2 * i] = action[b, i, 0] * action[b, i, 0]
+            squares[2 * i + 1] = action[b, i, 1] * action[b, i, 1]
+            c_obs = _min(c_obs, robot[b, i, R_CLEAR_OBS])
+            c_body = _min(c_body, robot[b, i, R_CLEAR_OBS_BODY])
+            c_rob = _min(c_rob, robot[b, i, R_CLEAR_ROB_BODY])
+            hit = collided[b, i]
+            if hit and not in_collision[b, i]:
+                entered += 1
+            in_collision[b, i] = hit
+            far = d2 > tol2
+            far_any = far_any or far
+            far_for[b, i] = far_for[b, i] + h if far else 0.0
+        form2[b] += _numpy_sum(dist2) / n_robots
+        form_max[b] = _max(form_max[b], np.sqrt(d2_max))
+        track2[b] += _numpy_sum(track) / n_robots
+        effort[b] += _numpy_sum(squares) * h
+        time[b] += h
+        count[b] += 1.0
+        s_now[b] = team[b, T_S]
+        clear[b] = _min(clear[b], c_obs)
+        clear_body[b] = _min(clear_body[b], c_body)
+        clear_rob[b] = _min(clear_rob[b], c_rob)
+        collisions[b] += entered
+        off[b] += h if far_any else 0.0
+        # trapped (the module docstring): over the last k steps far throughout, held half the time, no progress
+        k = max(np.int64(np.rint(trap_window / h)), 1)  # the window's steps (EpisodeMetrics._fit_rings)
+        steps[b] += 1
+        slot = steps[b] % size
+        back = (steps[b] - k) % size
+        full = steps[b] > k  # the step k steps back was written after the reset
+        n_trapped = 0
+        for i in range(n_robots):
+            dist = np.sqrt(dist2[i])
+            if robot[b, i, R_GAMMA_OBS] > 0.0 and robot[b, i, R_FAILED] == 0.0:
+                held_cum[b, i] += 1
+            ring_dist[slot, b, i] = dist
+            ring_held[slot, b, i] = held_cum[b, i]
+            held_steps = held_cum[b, i] - ring_held[back, b, i]
+            now = (
+                full
+                and far_for[b, i] >= k * h - 1e-9
+                and 2 * held_steps >= k
+                and dist > ring_dist[back, b, i] - trap_progress
+            )
+            trapped[b, i] = now
+            n_trapped += now
+        trapped_time[b] += n_trapped * h
+        if team[b, T_AT_END] != 0.0 and completion[b] != completion[b]:
+            completion[b] = t[b]
+
+
 class EpisodeMetrics:
     """Streaming metrics for a batch of B envs of N robots (see the module docstring).
 
@@ -205,10 +368,13 @@ class EpisodeMetrics:
         self._held_cum = np.zeros((B, N), dtype=np.int64)
         self._ring_dist = np.zeros((0, B, N))
         self._ring_held = np.zeros((0, B, N), dtype=np.int64)
-        self._window_steps = np.zeros(B, dtype=np.int64)
         self._trapped = np.zeros((B, N), dtype=bool)
         self._trapped_time = np.zeros(B)
         self.hashes = TrajectoryHash(B)
+        self._all = np.arange(B)
+        self._tol2 = float(formation_tol) ** 2
+        self._no_terms, self._no_cost = np.zeros((B, N, len(REWARD_TERMS))), np.zeros((B, N))
+        self._kernels = bound_pair(_update_kernel)
         self.reset()
 
     def reset(self, env_ids=None, record: StepRecord | None = None) -> None:
@@ -239,17 +405,17 @@ class EpisodeMetrics:
             self._collisions[ids] = self._in_collision[ids].sum(axis=-1)
             self.hashes.update(record, env_ids)
 
-    def _window(self, dt: np.ndarray, ids) -> np.ndarray:
-        """Steps in the trap window for the envs ``ids`` (the ring grows if a smaller dt needs more)."""
-        k = np.maximum(np.rint(self.trap_window / dt).astype(np.int64), 1)
-        if k.max() + 1 > self._ring_dist.shape[0]:  # first use, or a finer dt: start the rings afresh
-            size = int(k.max()) + 1
+    def _fit_rings(self, dt: np.ndarray) -> None:
+        """Grow the rings of the trapped test to the longest window of ``dt`` (``(B,)``): the window of
+        env b is ``k_b = max(rint(trap_window / dt_b), 1)`` steps, longest where dt is smallest. On
+        first use, or when a finer dt needs more, every env's ring starts afresh."""
+        k = max(int(np.rint(self.trap_window / dt.min())), 1)
+        if k + 1 > self._ring_dist.shape[0]:
+            size = k + 1
             self._ring_dist = np.zeros((size, self.n_envs, self.n_robots))
             self._ring_held = np.zeros((size, self.n_envs, self.n_robots), dtype=np.int64)
             self._steps[:] = 0
             self._held_cum[:] = 0
-        self._window_steps[ids] = k
-        return k
 
     @property
     def trapped(self) -> np.ndarray:
@@ -258,68 +424,30 @@ class EpisodeMetrics:
 
     def update(self, record: StepRecord, dt, env_ids=None, terms=None, cost=None) -> None:
         """Fold in the record after a step of ``dt`` seconds (scalar or ``(B,)``), and with ``terms``
-        ``(B, N, len(REWARD_TERMS))`` and ``cost`` ``(B, N)`` the step's reward terms and safety cost."""
-        ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
-        self.hashes.update(record, ids)
-        if terms is not None:
-            self._return[ids] += terms[ids].sum(axis=1)
-            self._cost[ids] += cost[ids].sum(axis=1)
-            self._scored[ids] = True
-        dt = np.broadcast_to(np.asarray(dt, dtype=np.float64), (self.n_envs,))[ids]
-        f = record.f_obj[ids]
-        self._sum["f_int"][ids] += f * dt
-        self._f_max[ids] = np.maximum(self._f_max[ids], f)
-        err = record.desired_pose[ids, :, :2] - record.pose[ids, :, :2]
-        dist2 = (err**2).sum(axis=-1)
-        failed = record.failed[ids]
-        track = record.tracking_term[ids]
-        if failed.any():  # a failed robot leaves the formation metrics (it keeps its collisions)
-            dist2 = np.where(failed, 0.0, dist2)
-            track = np.where(failed, 0.0, track)
-        self._sum["form2"][ids] += dist2.mean(axis=-1)
-        self._form_max[ids] = np.maximum(self._form_max[ids], np.sqrt(dist2.max(axis=-1)))
-        self._sum["track2"][ids] += track.mean(axis=-1)
-        self._sum["effort"][ids] += (record.action[ids] ** 2).sum(axis=(-1, -2)) * dt
-        self._sum["time"][ids] += dt
-        self._sum["count"][ids] += 1
-        self._s[ids] = record.s[ids]
-        self._clear[ids] = np.minimum(self._clear[ids], record.obstacle_clearance[ids].min(axis=-1))
-        self._clear_body[ids] = np.minimum(self._clear_body[ids], record.obstacle_body_clearance[ids].min(axis=-1))
-        self._clear_rob[ids] = np.minimum(self._clear_rob[ids], record.robot_body_clearance[ids].min(axis=-1))
-        hit = record.collided[ids]
-        self._collisions[ids] += (hit & ~self._in_collision[ids]).sum(axis=-1)
-        self._in_collision[ids] = hit
-        far = dist2 > self.formation_tol**2
-        self._sum["off"][ids] += far.any(axis=-1) * dt
-        self._far_for[ids] = np.where(far, self._far_for[ids] + dt[:, None], 0.0)
-        self._update_trapped(np.sqrt(dist2), (record.gamma_obstacles[ids] > 0.0) & ~failed, dt, ids)
-        done = record.at_end[ids] & np.isnan(self._completion[ids])
-        comp = self._completion[ids]
-        comp[done] = record.t[ids][done]
-        self._completion[ids] = comp
+        ``(B, N, len(REWARD_TERMS))`` and ``cost`` ``(B, N)`` the step's reward terms and safety cost.
 
-    def _update_trapped(self, dist: np.ndarray, held: np.ndarray, dt: np.ndarray, ids: np.ndarray) -> None:
-        k = self._window(dt, ids)
-        size = self._ring_dist.shape[0]
-        self._held_cum[ids] += held
-        steps = self._steps[ids] + 1
-        self._steps[ids] = steps
-        slot = steps % size
-        self._ring_dist[slot, ids] = dist
-        self._ring_held[slot, ids] = self._held_cum[ids]
-        back = (steps - k) % size
-        full = (steps > k)[:, None]  # the step k steps back was written after the reset
-        then_dist = self._ring_dist[back, ids]
-        held_steps = self._held_cum[ids] - self._ring_held[back, ids]
-        window = k[:, None] * dt[:, None]
-        trapped = (
-            full
-            & (self._far_for[ids] >= window - 1e-9)
-            & (2 * held_steps >= k[:, None])
-            & (dist > then_dist - self.trap_progress)
-        )
-        self._trapped[ids] = trapped
-        self._trapped_time[ids] += trapped.sum(axis=-1) * dt
+        One call of the compiled :func:`_update_kernel` for the batch."""
+        ids = self._all if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        self.hashes.update(record, ids)
+        dt = np.asarray(dt, dtype=np.float64)
+        dt = np.ascontiguousarray(dt) if dt.shape == self._all.shape else np.full(self.n_envs, dt)
+        self._fit_rings(dt)
+        scored = terms is not None
+        if not scored:
+            terms, cost = self._no_terms, self._no_cost
+        s, c = self._sum, np.ascontiguousarray
+        call = pick_bound(self._kernels, ids.size)  # every argument's type fixed here (Bound's promise)
+        f64 = np.float64
+        call(
+            ids, c(record.robot, dtype=f64), c(record.team, dtype=f64), c(record.collided, dtype=bool),
+            c(record.pose, dtype=f64), c(record.action, dtype=f64), c(record.t, dtype=f64), dt, c(terms, dtype=f64),
+            c(cost, dtype=f64), scored,
+            self._tol2, self.trap_window, self.trap_progress, s["f_int"], s["form2"], s["track2"], s["effort"],
+            s["time"], s["count"], s["off"], self._f_max, self._form_max, self._clear, self._clear_body,
+            self._clear_rob, self._s, self._collisions, self._in_collision, self._far_for, self._completion,
+            self._return, self._cost, self._scored, self._steps, self._held_cum, self._ring_dist, self._ring_held,
+            self._trapped, self._trapped_time,
+        )  # fmt: skip
 
     def summary(self, b: int) -> dict:
         """The metrics of env ``b`` so far, as plain Python values (see the module table)."""

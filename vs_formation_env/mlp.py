@@ -32,29 +32,37 @@ ACTIVATIONS = {"tanh": 0, "relu": 1}
 
 
 @jit_parallel
-def _mlp_kernel(obs, weights, biases, activation, low, high, scratch, out):
+def _mlp_kernel(obs, columns, biases, activation, low, high, scratch, out):
     """``out[m] = clip(W_L act(... act(W_0 obs[m] + b_0) ...) + b_L, low, high)`` for every row m.
 
-    :param weights: a tuple of ``(out, in)`` float64 arrays; ``biases``: a tuple of ``(out,)``.
+    :param columns: a tuple of the ``W_l`` transposed, ``(in, out)`` float64 (:attr:`MlpPolicy.columns`);
+        ``biases``: a tuple of ``(out,)``.
     :param scratch: ``(M, 2, width)`` float64, ``width`` the widest layer (two rows per m, in turn).
-    """
-    n_layers = len(weights)
+
+    Output j of a layer is ``b_j + W_j0 x_0 + W_j1 x_1 + ...``, added in that order (input 0 first),
+    for every j at once: input k's column is added to all outputs before input k + 1's, which the
+    compiler turns into vector instructions without changing any output's order of additions."""
+    n_layers = len(columns)
     for m in prange(obs.shape[0]):
         src, dst = scratch[m, 0], scratch[m, 1]
         for k in range(obs.shape[1]):
             src[k] = obs[m, k]
         for layer in range(n_layers):
-            w, b = weights[layer], biases[layer]
-            for j in range(w.shape[0]):
-                acc = b[j]
-                for k in range(w.shape[1]):
-                    acc += w[j, k] * src[k]
-                if layer < n_layers - 1:
+            wt, b = columns[layer], biases[layer]
+            n_in, n_out = wt.shape
+            for j in range(n_out):
+                dst[j] = b[j]
+            for k in range(n_in):
+                x = src[k]
+                col = wt[k]
+                for j in range(n_out):
+                    dst[j] += col[j] * x
+            if layer < n_layers - 1:
+                for j in range(n_out):
                     if activation == 0:
-                        acc = math.tanh(acc)
-                    elif acc < 0.0:
-                        acc = 0.0
-                dst[j] = acc
+                        dst[j] = math.tanh(dst[j])
+                    elif dst[j] < 0.0:
+                        dst[j] = 0.0
             src, dst = dst, src
         for j in range(out.shape[1]):
             out[m, j] = min(max(src[j], low), high)
@@ -98,6 +106,10 @@ class MlpPolicy:
             a.setflags(write=False)
         object.__setattr__(self, "weights", ws)
         object.__setattr__(self, "biases", bs)
+        columns = tuple(np.ascontiguousarray(w.T) for w in ws)
+        for a in columns:
+            a.setflags(write=False)
+        object.__setattr__(self, "columns", columns)
 
     @property
     def obs_size(self) -> int:
@@ -116,7 +128,7 @@ class MlpPolicy:
         out = np.empty((obs.shape[0], self.act_size))
         scratch = np.empty((obs.shape[0], 2, width))
         kernel = pick(_mlp_kernel, obs.shape[0])
-        kernel(obs, self.weights, self.biases, ACTIVATIONS[self.activation], self.low, self.high, scratch, out)
+        kernel(obs, self.columns, self.biases, ACTIVATIONS[self.activation], self.low, self.high, scratch, out)
         return out
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
