@@ -60,6 +60,7 @@ from vs_formation_env.metrics import METRIC_NAMES, TRAJECTORY_HASH
 from vs_formation_env.policies import POLICIES, build_policy, policy_factory
 
 from .jobs import CommaListParser, Job, UsageError, compare, resolve_scenarios, setting_overrides
+from .pool import add_workers_flag, check_workers, run_jobs
 
 SCHEMA_VERSION = 4  # 3: the reward metrics (return, return_<term>, episode_cost); 4: each run's trajectory_hash
 
@@ -511,6 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--no-html", dest="html", action="store_false", help="do not write replay.html")
     ap.set_defaults(html=None)  # None: with the figures
+    add_workers_flag(ap)
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     return ap
 
@@ -663,6 +665,7 @@ def _main(args, held: dict) -> int:
                 bodies=not args.hide_bodies,
                 paper=args.paper,
                 baseline=args.baseline,
+                workers=check_workers(args.workers),
             )
     except FolderError as exc:  # another writer holds --out, or its place cannot be written
         print(f"error: {exc}", file=sys.stderr)
@@ -688,29 +691,34 @@ def run_and_write(
     bodies: bool = True,
     html: bool | None = None,
     done: dict | None = None,
+    workers: int = 1,
 ) -> list[dict]:
     """Run every job and write results.json, results.csv, summary.md (and figures, the paper report).
 
     :param html: write the records and ``replay.html`` (None: when ``figures``); the records are
         written whenever figures or the page are.
     :param done: the runs of jobs run before, by :attr:`Job.key`: those jobs are not run again (a
-        deterministic policy on the same seeds gives the same runs; no trajectory is recorded)."""
+        deterministic policy on the same seeds gives the same runs; no trajectory is recorded).
+    :param workers: processes running jobs at once (:func:`baselines.pool.run_jobs`); the runs are
+        the same for any number."""
     html = figures if html is None else html
-    bar = None if quiet else _progress(len(jobs))
+    todo = [job for job in jobs if done is None or job.key not in done]
+    bar = None if quiet else _progress(len(todo))
+    recording = figures or html or paper
+    results = dict(zip(
+        (job.key for job in todo),
+        run_jobs(todo, [recording and bool(job.record) for job in todo], workers, bar),
+        strict=True,
+    ))  # fmt: skip
     runs, trajectories = [], {}
-    for n, job in enumerate(jobs):
-        if done is not None and job.key in done:
+    for job in jobs:
+        if job.key not in results:
             runs.extend(done[job.key])
             continue
-        if bar:
-            bar(n, job)
-        recording = figures or html or paper
-        job_runs, traj, sim = run_job(job, record=recording and bool(job.record), progress=bar and bar.tick)
+        job_runs, traj, sim = results[job.key]
         runs.extend(job_runs)
         if traj is not None:
             trajectories[job.key] = (traj, sim, [job.seeds[i] for i in job.record])
-    if bar:
-        bar.done()
     rows = aggregate(runs)
     comps = comparisons(runs, baseline)
     if paper:
@@ -786,6 +794,16 @@ class _Progress:
         self.shown = -1.0
         end = "" if self.tty else "\n"
         print(self.line, end=end, file=sys.stderr, flush=True)
+
+    def ended(self, count: int, job: Job, seconds: float) -> None:
+        """With workers: job ``count`` of the total has ended, ``seconds`` after the first started."""
+        print(
+            f"[{count}/{self.total}] {job.label} / {job.policy_spec} / {job.law} / dt {job.dt:g}"
+            + (f" / perturb {job.perturb:g}" if job.perturb else "")
+            + f" ({len(job.seeds)} seed{'s' if len(job.seeds) != 1 else ''}): done at {seconds:.0f} s",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def tick(self, t: float, horizon: float) -> None:
         if self.tty and t - self.shown >= 1.0:  # at most once per simulated second

@@ -44,10 +44,14 @@ EXACT_MAX = 50
 
 
 def bootstrap_ci(
-    samples: np.ndarray, statistic: Callable[[np.ndarray], float], level: float = 0.95
+    samples: np.ndarray, statistic: Callable[[np.ndarray], np.ndarray], level: float = 0.95
 ) -> tuple[float, float] | None:
     """Percentile bootstrap interval of ``statistic`` over the rows of ``samples`` (resampled with
     replacement, :data:`N_BOOTSTRAP` times). ``None`` for fewer than two rows.
+
+    :param statistic: of every resample at once: ``(N_BOOTSTRAP, n, ...)`` resampled rows to
+        ``(N_BOOTSTRAP,)`` values, e.g. :func:`mean_of`, :func:`median_of`, :func:`ratio_of_means`
+        (one array operation for all resamples, each computed as NumPy computes it for one).
 
     Kept beside rliable (:func:`stratified_ci`) on purpose. It serves one level's paired
     statistics: the ratio of means of the pairs (the rows are (policy, baseline) pairs, and the
@@ -64,12 +68,32 @@ def bootstrap_ci(
         return None
     rng = np.random.default_rng(BOOTSTRAP_SEED)
     idx = rng.integers(0, n, size=(N_BOOTSTRAP, n))
-    stats = np.array([statistic(samples[i]) for i in idx])
+    stats = np.asarray(statistic(samples[idx]), dtype=float)
     stats = stats[np.isfinite(stats)]
     if stats.size == 0:
         return None
     lo, hi = np.quantile(stats, [(1 - level) / 2, (1 + level) / 2])
     return float(lo), float(hi)
+
+
+def mean_of(resamples: np.ndarray) -> np.ndarray:
+    """The mean of each resample of :func:`bootstrap_ci` (``(R, n)`` to ``(R,)``)."""
+    return resamples.mean(axis=1)
+
+
+def median_of(resamples: np.ndarray) -> np.ndarray:
+    """The median of each resample (``(R, n)`` to ``(R,)``)."""
+    return np.median(resamples, axis=1)
+
+
+def ratio_of_means(resamples: np.ndarray) -> np.ndarray:
+    """Of ``(R, n, 2)`` resampled (policy, baseline) pairs: mean policy over mean baseline, NaN where the
+    baseline's mean is not positive. Each column is made contiguous first, so that its mean adds in
+    the order NumPy adds a single column's."""
+    policy = np.ascontiguousarray(resamples[:, :, 0]).mean(axis=1)
+    baseline = np.ascontiguousarray(resamples[:, :, 1]).mean(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(baseline > 0, policy / np.where(baseline > 0, baseline, 1.0), np.nan)
 
 
 def _ranks(values: np.ndarray) -> np.ndarray:
@@ -148,7 +172,7 @@ def paired_comparison(policy: list, baseline: list) -> dict:
         mean=float(p.mean()),
         baseline_mean=float(b.mean()),
         mean_difference=float(diff.mean()),
-        mean_difference_ci95=bootstrap_ci(diff, np.mean),
+        mean_difference_ci95=bootstrap_ci(diff, mean_of),
         better=int((diff < 0).sum()),
         worse=int((diff > 0).sum()),
         equal=int((diff == 0).sum()),
@@ -156,17 +180,15 @@ def paired_comparison(policy: list, baseline: list) -> dict:
     )
     if b.mean() > 0:
         out["ratio_of_means"] = float(p.mean() / b.mean())
-        out["ratio_of_means_ci95"] = bootstrap_ci(
-            pairs, lambda s: s[:, 0].mean() / s[:, 1].mean() if s[:, 1].mean() > 0 else np.nan
-        )
+        out["ratio_of_means_ci95"] = bootstrap_ci(pairs, ratio_of_means)
     ratios = p[b > 0] / b[b > 0]
     if ratios.size:
         out.update(
             ratio_n=int(ratios.size),
             mean_ratio=float(ratios.mean()),
-            mean_ratio_ci95=bootstrap_ci(ratios, np.mean),
+            mean_ratio_ci95=bootstrap_ci(ratios, mean_of),
             median_ratio=float(np.median(ratios)),
-            median_ratio_ci95=bootstrap_ci(ratios, np.median),
+            median_ratio_ci95=bootstrap_ci(ratios, median_of),
         )
     return out
 

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import glob
 import json
 import math
@@ -67,8 +68,9 @@ from vs_formation_env.scenarios import (
 )
 
 from . import stats
-from .evaluate import _interval, _num, _p_value, _Progress, check_out, check_policy, parse_seeds, run_job
+from .evaluate import _interval, _num, _p_value, _Progress, check_out, check_policy, parse_seeds
 from .jobs import CommaListParser, Job, UsageError
+from .pool import add_workers_flag, check_workers, run_jobs
 
 SCHEMA, SCHEMA_VERSION = "vs-formation-env/suite", 1
 
@@ -326,9 +328,7 @@ def load_model(path: str, name: str | None = None) -> Entry:
             "the suite compares every policy on the same worlds"
         )
 
-    def factory():
-        return LearnedPolicy(mlp, options, centralised, name)
-
+    factory = functools.partial(LearnedPolicy, mlp, options, centralised, name)  # pickles: runs in a worker
     return Entry(name, "model", os.path.relpath(stem + ".npz"), n_robots, level, factory)
 
 
@@ -464,15 +464,14 @@ class _Ticker(_Progress):
             print(f"    t = {t:.0f} of at most {horizon:.0f} s", file=sys.stderr, flush=True)
 
 
-def run_plan(plan: Plan, quiet: bool = False) -> list[dict]:
-    """Run every job of ``plan``; returns the suite's run records (see :data:`SUITE_SCHEMA`)."""
+def run_plan(plan: Plan, quiet: bool = False, workers: int = 1) -> list[dict]:
+    """Run every job of ``plan``, ``workers`` processes at once (:func:`baselines.pool.run_jobs`);
+    returns the suite's run records (see :data:`SUITE_SCHEMA`)."""
     jobs = plan_jobs(plan)
     bar = None if quiet else _Ticker(len(jobs))
+    results = run_jobs([job for job, _, _ in jobs], [False] * len(jobs), workers, bar)
     records = []
-    for n, (job, cells, entry) in enumerate(jobs):
-        if bar:
-            bar(n, job)
-        runs, _, _ = run_job(job, record=False, progress=bar and bar.tick)
+    for (runs, _, _), (_, cells, entry) in zip(results, jobs, strict=True):
         for run, cell in zip(runs, cells, strict=True):
             keep = run["metrics"] if cell.option is None else (*ROBUSTNESS_METRICS, TRAJECTORY_HASH)
             records.append(
@@ -488,8 +487,6 @@ def run_plan(plan: Plan, quiet: bool = False) -> list[dict]:
                     "metrics": {k: run["metrics"][k] for k in keep},
                 }
             )
-    if bar:
-        bar.done()
     return records
 
 
@@ -1254,6 +1251,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(F_zero - F_c1); both 0 for standing still and 1 for C1 (default: log; docs/suite.md says why)",
     )
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    add_workers_flag(ap)
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     return ap
 
@@ -1300,7 +1298,7 @@ def _main(args, argv, state: dict) -> int:
     try:
         with folder_lock(args.out):
             if plan is not None:
-                records = run_plan(plan, quiet=args.quiet)
+                records = run_plan(plan, quiet=args.quiet, workers=check_workers(args.workers))
                 entries = plan.entries
                 config = {
                     "quick": plan.quick,

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from baselines.stats import bootstrap_ci, paired_comparison, wilcoxon_signed_rank
+from baselines.stats import bootstrap_ci, mean_of, median_of, paired_comparison, ratio_of_means, wilcoxon_signed_rank
 
 
 def test_wilcoxon_exact_all_positive():
@@ -34,10 +34,25 @@ def test_wilcoxon_normal_approximation_with_ties():
 
 def test_bootstrap_interval_is_reproducible_and_brackets_the_mean():
     x = np.arange(20.0)
-    lo, hi = bootstrap_ci(x, np.mean)
-    assert (lo, hi) == bootstrap_ci(x, np.mean)
+    lo, hi = bootstrap_ci(x, mean_of)
+    assert (lo, hi) == bootstrap_ci(x, mean_of)
     assert lo < x.mean() < hi
-    assert bootstrap_ci(np.array([1.0]), np.mean) is None
+    assert bootstrap_ci(np.array([1.0]), mean_of) is None
+
+
+def test_the_batched_statistics_equal_one_resample_at_a_time_bit_for_bit():
+    """bootstrap_ci computes every resample's statistic in one array operation; each must be the
+    number NumPy gives for that resample alone (the intervals reported before did so)."""
+    rng = np.random.default_rng(3)
+    for n in (2, 7, 8, 100, 131):
+        pairs = rng.lognormal(size=(n, 2)) * 10.0 ** rng.integers(-3, 4, size=(n, 2))
+        pairs[0, 1] = -pairs[0, 1]  # a negative baseline: some resamples' mean may not be positive
+        resamples = pairs[rng.integers(0, n, size=(50, n))]
+        one = resamples[:, :, 0]
+        assert mean_of(one).tobytes() == np.array([np.mean(r) for r in one]).tobytes()
+        assert median_of(one).tobytes() == np.array([np.median(r) for r in one]).tobytes()
+        expected = [r[:, 0].mean() / r[:, 1].mean() if r[:, 1].mean() > 0 else np.nan for r in resamples]
+        np.testing.assert_array_equal(ratio_of_means(resamples), expected)  # NaN where NaN, else equal
 
 
 def test_paired_comparison_counts_and_ratios():

@@ -21,6 +21,7 @@ import os
 import sys
 
 from baselines.evaluate import UsageError, check_out, parse_seeds
+from baselines.pool import add_workers_flag, check_workers
 from vs_formation_env.io import FolderError, folder_lock
 from vs_formation_env.mlp import MlpPolicy
 from vs_formation_env.scenarios import SPLITS, TEST_SEEDS, get_scenario, parse_random_name, random_field
@@ -107,6 +108,7 @@ def main(argv=None) -> int:
         "sits beside it; by default the exported policy runs in the compiled kernel (float64, the same on "
         "any x86-64 machine) and torch is not needed",
     )
+    add_workers_flag(ap)
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     args = ap.parse_args(argv)
     try:
@@ -142,7 +144,8 @@ def main(argv=None) -> int:
     try:
         with folder_lock(args.out):  # one writer per output folder, as every CLI that writes one
             figures = not args.no_figures
-            evaluate_model(model, train_args, args.out, seeds, figures, task, split, quiet=args.quiet)
+            workers = check_workers(args.workers)
+            evaluate_model(model, train_args, args.out, seeds, figures, task, split, quiet=args.quiet, workers=workers)
     except FolderError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import importlib.util
 import json
 import math
@@ -579,6 +580,7 @@ def evaluate_model(
     quiet: bool = True,
     steps: int | None = None,
     cache: dict | None = None,
+    workers: int = 1,
 ) -> list[dict]:
     """The learned policy (``model``) beside C1 and C2 on seeds of the training level, via the baselines
     harness, with the paired comparison against C1.
@@ -588,6 +590,7 @@ def evaluate_model(
     :param steps: the model's agent-steps, for the config (default ``model.num_timesteps``: an SB3 model).
     :param cache: the scripted policies' runs of earlier calls of one training run, by job and seeds:
         read, and filled with what this call runs (they are deterministic, so each runs once per run).
+    :param workers: processes running the jobs at once (:func:`baselines.pool.run_jobs`).
     """
     from baselines.evaluate import Job, run_and_write
     from vs_formation_env import get_scenario, random_field
@@ -608,15 +611,15 @@ def evaluate_model(
     bases = ("c1",) if opts.residual_base == "c1" else ("c1", opts.residual_base)
     scripted = (*bases[:1], "c2", *bases[1:]) if split == "test" else bases  # C2 is not needed to select
     jobs = [Job(label, scenarios, seeds, name, law, dt) for name in scripted]
-    jobs.append(
-        Job(label, scenarios, seeds, "model", law, dt, factory=lambda: LearnedPolicy(model, opts, a.centralised))
-    )
+    # a partial of picklable parts runs in a worker process (baselines.pool); a torch model stays here
+    make = functools.partial(LearnedPolicy, model, opts, a.centralised)
+    jobs.append(Job(label, scenarios, seeds, "model", law, dt, factory=make))
     os.makedirs(out, exist_ok=True)
     steps = int(model.num_timesteps if steps is None else steps)
     config = {"model_steps": steps, "train": dataclasses.asdict(a), "split": split}
     known = {} if cache is None else cache
     cached = {j.key: known[j.key, tuple(seeds)] for j in jobs if (j.key, tuple(seeds)) in known}
-    runs = run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline=bases, done=cached)
+    runs = run_and_write(jobs, out, config, figures=figures, quiet=quiet, baseline=bases, done=cached, workers=workers)
     if cache is not None:
         for job in jobs[:-1]:  # the scripted ones
             cache[job.key, tuple(seeds)] = [r for r in runs if r["policy"] == job.policy_spec]
