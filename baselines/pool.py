@@ -172,7 +172,10 @@ def run_jobs(jobs: list, record: list[bool], workers: int = 1, bar=None, here: b
         if bar:
             bar.ended(len(results), jobs[n], time.perf_counter() - started)
 
-    pool = []
+    import numba
+
+    pool, previous = [], numba.get_num_threads()
+    numba.set_num_threads(min(threads, previous))  # this process's share too
     try:
         pool = [_Worker(threads, todo, ended, jobs, record) for _ in range(helpers)]
         for n in local:  # the jobs that cannot leave this process, then the queue's, beside the workers
@@ -200,6 +203,7 @@ def run_jobs(jobs: list, record: list[bool], workers: int = 1, bar=None, here: b
                 raise error
             take(n, result)
     finally:
+        numba.set_num_threads(previous)
         for worker in pool:  # every result is in (or none is wanted): a worker holds nothing of ours
             worker.kill()
     if bar:
