@@ -82,6 +82,11 @@ def closed_loop_vs_vmas(batch: int, steps: int, repeats: int) -> dict:
     return paired(lambda: ours.block(steps), lambda: peer.block(max(5, steps // 10)), repeats)
 
 
+def closed_loop_vs_jaxmarl(batch: int, steps: int, repeats: int) -> dict:
+    ours, peer = closed_loop.ClosedLoop(batch), closed_loop.JaxMarlLoop(batch)
+    return paired(lambda: ours.block(steps), lambda: peer.block(steps), repeats)
+
+
 def parallel_env_vs_mpe2(steps: int, repeats: int) -> dict:
     return paired(env_vs_mpe2.ours_block(steps), env_vs_mpe2.peer_block(steps), repeats)
 
@@ -412,6 +417,10 @@ def main(argv=None) -> int:
          lambda: closed_loop_vs_vmas(4096, 10 if q else 40, reps), ("vmas",)),
         ("simulator + C1, B = 1024", "env-steps/s", "VMAS navigation",
          lambda: closed_loop_vs_vmas(1024, 20 if q else 100, reps), ("vmas",)),
+        ("simulator + C1, B = 4096, against JAX", "env-steps/s", "JaxMARL MPE simple_spread, jit + scan",
+         lambda: closed_loop_vs_jaxmarl(4096, 10 if q else 40, reps), ("jaxmarl",)),
+        ("simulator + C1, B = 1024, against JAX", "env-steps/s", "JaxMARL MPE simple_spread, jit + scan",
+         lambda: closed_loop_vs_jaxmarl(1024, 20 if q else 100, reps), ("jaxmarl",)),
         ("one ParallelEnv (N = 3, 3 obstacles)", "env-steps/s", "mpe2 simple_spread",
          lambda: parallel_env_vs_mpe2(1000 if q else 2000, 7 if q else 21), ("mpe2",)),
         ("one Gymnasium env (the same task)", "env-steps/s", "mpe2 simple_spread",
@@ -459,8 +468,8 @@ def main(argv=None) -> int:
             for r in scaling(batch, 10 if q else 30, (2, 3, 4, 8, 16), (0, 3, 10, 30), 3 if q else 7)
         ]
         results["scaling"] = grid
-        if _have("matplotlib"):
-            scaling_plot(grid, HERE.parent / "docs" / "scaling.png")
+        if _have("matplotlib"):  # a --quick run's figure is scratch too, beside its results
+            scaling_plot(grid, HERE / "scaling-scratch.png" if q else HERE.parent / "docs" / "scaling.png")
     results["seconds"] = round(time.perf_counter() - t_start, 1)
     if args.out is None:
         args.out = str(results_path(q, rows))

@@ -73,3 +73,12 @@ def test_a_missing_baseline_or_folder_is_one_line(tmp_path, capsys):
     assert "was not compared with 'c1_escape' (its baselines: ['c1'])" in err and err.count("\n") == 1
     assert report.main([str(tmp_path / "nope")]) == 2
     assert "no such run folder" in capsys.readouterr().err
+
+
+def test_a_run_evaluated_on_one_seed_has_no_interval_and_a_row_all_the_same(tmp_path):
+    """An evaluation of one seed has no bootstrap interval (None): the row says so, no traceback."""
+    one = _comparison("c1", 20.0, 160.0, 1.0, 0, 0, 0)
+    one["n_seeds"], one["metrics"]["f_obj_integral"]["ratio_of_means_ci95"] = 1, None
+    rows = report.run_rows(_run(tmp_path, "one", [one]), ["c1"])
+    assert rows[0]["ratio_ci95"] == [None, None] and not rows[0]["target"]
+    assert "0.12 [-]" in report.markdown(rows)

@@ -51,7 +51,7 @@ def run_rows(run: str, baselines: list[str]) -> list[dict]:
             available = sorted({c["baseline"] for c in results.get("comparisons", []) if c["policy"] == "model"})
             raise ValueError(f"{run}: the model was not compared with {base!r} (its baselines: {available})")
         f = comp["metrics"]["f_obj_integral"]
-        lo, hi = f["ratio_of_means_ci95"]
+        lo, hi = f.get("ratio_of_means_ci95") or (None, None)  # None: fewer than two seeds, or no ratio
         collisions, unfinished = comp["collision_runs"], comp["unfinished_runs"]
         better = f["mean"] < f["baseline_mean"] and f["wilcoxon_p"] < TARGET_P
         rows.append(
@@ -93,10 +93,11 @@ def markdown(rows: list[dict]) -> str:
         if r["fallback"]:
             chosen += " (fallback: no evaluation passed)"
         lo, hi = r["ratio_ci95"]
+        interval = "[-]" if lo is None else f"[{lo:.2f}, {hi:.2f}]"  # one seed has no interval
         lines.append(
             f"| {os.path.basename(os.path.normpath(r['run']))} | {r['seed']} | {r['baseline']} | {chosen} "
             f"| {r['f_obj_mean']:.1f} / {r['baseline_f_obj_mean']:.1f} "
-            f"| {r['ratio_of_means']:.2f} [{lo:.2f}, {hi:.2f}] | {r['wilcoxon_p']:.1g} | {r['better']} / {r['worse']} "
+            f"| {r['ratio_of_means']:.2f} {interval} | {r['wilcoxon_p']:.1g} | {r['better']} / {r['worse']} "
             f"| {r['collision_runs']} | {r['unfinished_runs']} vs {r['baseline_unfinished_runs']} "
             f"| {'yes' if r['target'] else 'no'} |"
         )
