@@ -13,7 +13,9 @@ Peer, in the same run: VMAS ``navigation`` (3 agents, CPU, zero actions), the
 nearest batched multi-robot simulator (``pip install -e ".[bench]"``;
 skipped with a note if it is missing). Its task differs (it simulates lidar
 and forces, we a kinematic formation and a controller): the ratio is a scale,
-not a like-for-like contest.
+not a like-for-like contest. ``benchmarks/run.py`` also pairs the loop with JaxMARL's MPE
+``simple_spread`` (:class:`JaxMarlLoop`: ``jax.jit`` over ``lax.scan``, the way JAX environments
+are meant to run) when jaxmarl is installed.
 
 ``--features``: the same loop with every option beyond the paper on (every obstacle swinging,
 sensing range and noise that C1 senses too, a delay of 2 control periods, multiplicative and
@@ -100,6 +102,46 @@ class VmasLoop:
         t0 = time.perf_counter()
         for _ in range(steps):
             self.env.step(self.actions)
+        return self.batch * steps / (time.perf_counter() - t0)
+
+
+class JaxMarlLoop:
+    """JaxMARL's MPE ``simple_spread`` (3 agents, CPU) at batch size B: ``env.step`` vmapped over the
+    batch and scanned over a block's steps inside one ``jax.jit`` (the way JaxMARL is meant to run),
+    zero actions (no-op). A block's steps are one compiled call; its compilation is the warm-up."""
+
+    def __init__(self, batch: int):
+        import jax
+        import jax.numpy as jnp
+        from jaxmarl import make
+
+        self.batch, self.jax = batch, jax
+        env = make("MPE_simple_spread_v3")
+        keys = jax.random.split(jax.random.PRNGKey(0), batch)
+        _, self.state = jax.vmap(env.reset)(keys)
+        actions = {a: jnp.zeros((batch,), dtype=jnp.int32) for a in env.agents}
+        step = jax.vmap(env.step)
+
+        def run(state, key, steps):
+            def body(carry, _):
+                state, key = carry
+                key, sub = jax.random.split(key)
+                _, state, reward, _, _ = step(jax.random.split(sub, batch), state, actions)
+                return (state, key), reward[env.agents[0]].sum()
+
+            (state, key), _ = jax.lax.scan(body, (state, key), None, length=steps)
+            return state, key
+
+        self.run = jax.jit(run, static_argnums=2)
+        self.key = jax.random.PRNGKey(1)
+        self.compiled: set[int] = set()
+
+    def block(self, steps: int) -> float:
+        if steps not in self.compiled:  # each block length is its own compiled program
+            self.jax.block_until_ready(self.run(self.state, self.key, steps))
+            self.compiled.add(steps)
+        t0 = time.perf_counter()
+        self.state, self.key = self.jax.block_until_ready(self.run(self.state, self.key, steps))
         return self.batch * steps / (time.perf_counter() - t0)
 
 
