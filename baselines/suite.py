@@ -1334,9 +1334,11 @@ def _main(args, argv, state: dict) -> int:
     except (FolderError, UsageError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if not args.quiet:
-        _say(f"wrote {args.out}/suite.json, suite.md" + (f" and {len(figures)} figures" if figures else "")
-             + f" in {time.perf_counter() - started:.0f} s")  # fmt: skip
+    _say(
+        f"wrote {args.out}/suite.json, suite.md"
+        + (f" and {len(figures)} figures" if figures else "")
+        + f" in {time.perf_counter() - started:.0f} s"
+    )  # --quiet too: where it wrote is the one line a quiet run prints, as baselines.evaluate
     return 0
 
 

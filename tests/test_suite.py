@@ -207,6 +207,8 @@ def test_the_suite_end_to_end_and_read_back(tmp_path, capsys):
     out = tmp_path / "suite"
     argv = ["--no-defaults", "--levels", "easy", "--seeds", "1000000-1000001", "--out", str(out), "--quiet"]
     assert suite.main(argv) == 0
+    said = capsys.readouterr().err.strip().splitlines()  # --quiet: only the line of where it wrote
+    assert len(said) == 1 and said[0].startswith(f"wrote {out}/suite.json, suite.md and 3 figures in "), said
     doc = json.loads((out / "suite.json").read_text())
     jsonschema.validate(doc, suite.SUITE_SCHEMA)
     s = doc["summary"]
