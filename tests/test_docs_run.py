@@ -140,6 +140,10 @@ EXEMPT = {
         "both cores and --contended adds two busy processes (tests/test_benchmarks.py checks the table of "
         "docs/speed.md against benchmarks/results.json, what it writes)"
     ),
+    "python benchmarks/evaluation_cli.py --repeats 3 --workers 1 2": (
+        "a timing of the evaluation CLIs themselves: fresh processes on 100 seeds each, in paired rounds, "
+        "minutes by design (train.evaluate of the shipped model is run in this module)"
+    ),
     "python benchmarks/against_commit.py --rev REV": (
         "exports a commit and compiles every kernel afresh in two worker processes (a numba cache each) "
         "before its timed blocks: minutes by design"
