@@ -89,6 +89,8 @@ class _Worker:
 
     def __init__(self, threads: int, todo: queue.SimpleQueue, ended: queue.SimpleQueue, jobs, record):
         path = os.pathsep.join(p if p else os.getcwd() for p in sys.path)  # where the parent finds modules
+        self.ran: list[int] = []  # the jobs this worker ran, in turn
+        self.killed = False
         self.process = subprocess.Popen(
             [sys.executable, "-m", "baselines.pool", str(threads)],
             stdin=subprocess.PIPE,
@@ -99,34 +101,31 @@ class _Worker:
         self.thread.start()
 
     def _feed(self, todo, ended, jobs, record) -> None:
-        self.ran: list[int] = []
-        if self.process.stdout.read(1) != _READY:  # started and imported: only now claim a job
-            ended.put((None, None, RuntimeError(f"a worker did not start (exit code {self.process.wait()})")))
-            return
-        while True:
-            try:
-                n = todo.get_nowait()
-            except queue.Empty:
-                break
-            try:
+        n = None
+        try:
+            if self.process.stdout.read(1) != _READY:  # started, imported, warmed up: only now claim a job
+                raise EOFError
+            while True:
+                try:
+                    n = todo.get_nowait()
+                except queue.Empty:
+                    break
                 pickle.dump((jobs[n], record[n]), self.process.stdin)
                 self.process.stdin.flush()
                 ok, value = pickle.load(self.process.stdout)
-            except (OSError, EOFError, pickle.UnpicklingError):
-                code = self.process.poll()
-                ended.put((n, None, RuntimeError(f"the worker running job {n + 1} ended (exit code {code})")))
-                return
-            self.ran.append(n)
-            ended.put((n, value, None) if ok else (n, None, value))
-        self.stop()
-
-    def stop(self) -> None:
-        try:
+                self.ran.append(n)
+                ended.put((n, value, None) if ok else (n, None, value))
             self.process.stdin.close()  # the worker ends at the end of its input
-        except OSError:
-            pass
+        except Exception as exc:  # noqa: BLE001 - every failure is the parent's to raise
+            if self.killed:  # the parent is done with us: nothing to say
+                return
+            if isinstance(exc, (OSError, EOFError, ValueError, pickle.UnpicklingError)):
+                what = "did not start" if n is None else f"running job {n + 1} ended"
+                exc = RuntimeError(f"a worker {what} (exit code {self.process.poll()})")
+            ended.put((n, None, exc))
 
     def kill(self) -> None:
+        self.killed = True
         self.process.kill()
         self.process.wait()
         for pipe in (self.process.stdin, self.process.stdout):

@@ -139,7 +139,7 @@ def test_ctrl_c_stops_the_workers_and_says_the_folder_is_as_it_was(tmp_path):
     """SIGINT to an evaluation running jobs here and in a worker: one line, exit 130, no worker left."""
     out = tmp_path / "out"
     command = [sys.executable, "-m", "baselines.evaluate", "--scenario", "random_medium_test", "--seeds",
-               "1000000-1000029", "--policy", "c1", "--policy", "c1_escape", "--no-figures", "--workers", "2",
+               "1000000-1000599", "--policy", "c1", "--policy", "c1_escape", "--no-figures", "--workers", "2",
                "--out", str(out)]  # fmt: skip
     child = subprocess.Popen(
         command,
@@ -154,7 +154,7 @@ def test_ctrl_c_stops_the_workers_and_says_the_folder_is_as_it_was(tmp_path):
         workers = [p for p in _children_of(child.pid) if "baselines.pool" in _command_line(p)]
         time.sleep(0.2)
     assert workers, "no worker process started"
-    time.sleep(4.0)  # the worker warmed up and took its job
+    time.sleep(4.0)  # the worker warmed up and took its job (each job runs for tens of seconds)
     child.send_signal(signal.SIGINT)
     _, err = child.communicate(timeout=60)
     assert child.returncode == 130, err
