@@ -140,7 +140,7 @@ EXEMPT = {
         "both cores and --contended adds two busy processes (tests/test_benchmarks.py checks the table of "
         "docs/speed.md against benchmarks/results.json, what it writes)"
     ),
-    "python benchmarks/evaluation_cli.py --repeats 3 --workers 1 2": (
+    "python benchmarks/evaluation_cli.py --model models/residual_medium.zip --repeats 5": (
         "a timing of the evaluation CLIs themselves: fresh processes on 100 seeds each, in paired rounds, "
         "minutes by design (train.evaluate of the shipped model is run in this module)"
     ),

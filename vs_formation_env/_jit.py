@@ -50,8 +50,10 @@ was 0.73x at B = 2048, 0.97x at B = 4096 and 1.4x at B = 8192. So under
 ``workqueue`` the parallel variants run from B = 8192; under a layer that keeps its
 threads (TBB, or ``NUMBA_THREADING_LAYER=omp`` for processes that never fork) from
 B = 64. The environment variable ``VFE_PARALLEL_MIN_BATCH`` sets the threshold
-(0: never parallel). The two variants give the same results bit for bit, so the
-choice changes speed only.
+(0: never parallel). With one numba thread (``numba.set_num_threads(1)``, as in each
+process of an evaluation's ``--workers``) the serial variants run at any batch: a
+parallel region on one thread is the serial loop plus its launch. The two variants
+give the same results bit for bit, so the choice changes speed only.
 """
 
 from __future__ import annotations
@@ -284,7 +286,7 @@ def bound_pair(kernel) -> tuple[Bound, Bound]:
 
 def pick_bound(pair: tuple[Bound, Bound], batch: int) -> Bound:
     """The serial or parallel member of a :func:`bound_pair` (as :func:`pick`)."""
-    return pair[1] if batch >= PARALLEL_MIN_BATCH else pair[0]
+    return pair[1] if batch >= PARALLEL_MIN_BATCH and numba.get_num_threads() > 1 else pair[0]
 
 
 def _parallel_pays() -> bool:
@@ -335,8 +337,11 @@ PARALLEL_MIN_BATCH = _min_batch()
 
 
 def pick(kernel, batch: int):
-    """The serial or parallel variant of a :func:`jit_parallel` kernel."""
-    return kernel.parallel if batch >= PARALLEL_MIN_BATCH else kernel
+    """The serial or parallel variant of a :func:`jit_parallel` kernel: the parallel one for a batch
+    of at least :data:`PARALLEL_MIN_BATCH` envs when this thread may use more than one numba thread
+    (with one, as in each process of an evaluation's ``--workers``, a parallel region is the serial
+    loop plus its launch: 5-18% of a C1 evaluation, ``benchmarks/evaluation_cli.py``)."""
+    return kernel.parallel if batch >= PARALLEL_MIN_BATCH and numba.get_num_threads() > 1 else kernel
 
 
 warn_if_fork_unsafe()  # once, at import
