@@ -1102,9 +1102,13 @@ def write_figures(doc: dict, folder: str) -> list[str]:
                     lw=0,
                 )
             ax.set_xticks(list(xs), [axis.show(v) for v in axis.points], fontsize=7)
+            # linear where the policies differ (|score| <= 2), compressed towards the clip at -10,
+            # where C2 and the collapses lie, so those do not flatten everything else
+            ax.set_yscale("symlog", linthresh=2.0, linscale=1.0)
+            ax.set_yticks([-10, -5, -2, -1, 0, 1, 2], ["-10", "-5", "-2", "-1", "0", "1", "2"])
             ax.axhline(1.0, color="0.5", ls=":", lw=0.8)
             ax.axhline(0.0, color="0.5", ls=":", lw=0.8)
-            ax.set(xlabel=axis.label, ylabel="IQM normalised score")
+            ax.set(xlabel=axis.label, ylabel="IQM normalised score (symlog below -2)")
 
         n = max((c["n"] for c in rob["cells"]), default=0)
         for axis in ROBUSTNESS_AXES:

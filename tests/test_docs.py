@@ -351,6 +351,7 @@ OUTPUT_NAMES = {
     "results.json",
     "benchmarks/results.json",
     "benchmarks/results-scratch.json",  # what a --quick benchmark writes (ignored by git)
+    "benchmarks/scaling-scratch.png",  # and its scaling figure, with --scaling
     "results.csv",
     "summary.md",
     "paper_report.md",
