@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import prange
@@ -234,16 +235,53 @@ def _min(a, b):
     return a if a <= b else b
 
 
+class MetricArrays(NamedTuple):
+    """What :class:`EpisodeMetrics` accumulates per env (``(B,)``, or ``(B, N)`` per robot), one
+    bundle for :func:`_update_kernel`: sums over the steps (``f_int`` the integral of F_obj, eq. 39;
+    ``form2`` / ``track2`` the robot-mean squared formation and tracking errors; ``effort``; ``time``,
+    ``count``, ``off``), running extremes (``f_max``, ``form_max``, the three clearances), the path
+    parameter now (``s_now``), the collision counts and flags, the far-from-place-holder clocks,
+    the completion time, the reward's term sums and cost, and the trapped test's rings and state."""
+
+    f_int: np.ndarray
+    form2: np.ndarray
+    track2: np.ndarray
+    effort: np.ndarray
+    time: np.ndarray
+    count: np.ndarray
+    off: np.ndarray
+    f_max: np.ndarray
+    form_max: np.ndarray
+    clear: np.ndarray
+    clear_body: np.ndarray
+    clear_rob: np.ndarray
+    s_now: np.ndarray
+    collisions: np.ndarray
+    in_collision: np.ndarray
+    far_for: np.ndarray
+    completion: np.ndarray
+    returns: np.ndarray
+    cost_sum: np.ndarray
+    scored_now: np.ndarray
+    steps: np.ndarray
+    held_cum: np.ndarray
+    ring_dist: np.ndarray
+    ring_held: np.ndarray
+    trapped: np.ndarray
+    trapped_time: np.ndarray
+
+
 @jit_parallel
-def _update_kernel(
-    ids, robot, team, collided, pose, action, t, dt, terms, cost, scored, tol2, trap_window, trap_progress,
-    f_int, form2, track2, effort, time, count, off, f_max, form_max, clear, clear_body, clear_rob, s_now,
-    collisions, in_collision, far_for, completion, returns, cost_sum, scored_now, steps, held_cum, ring_dist, ring_held,
-    trapped, trapped_time,
-):  # fmt: skip
+def _update_kernel(ids, robot, team, collided, pose, action, t, dt, terms, cost, scored, tol2, trap_window,
+                   trap_progress, acc):  # fmt: skip
     """Fold one step's record into the metrics of the envs ``ids``: the arrays of
-    :meth:`EpisodeMetrics.update`, the definitions of the module docstring. Every env is independent,
-    and each sum over robots is added in NumPy's order (:func:`_numpy_sum`)."""
+    :meth:`EpisodeMetrics.update`, the definitions of the module docstring, into ``acc``
+    (:class:`MetricArrays`). Every env is independent, and each sum over robots is added in NumPy's
+    order (:func:`_numpy_sum`)."""
+    # local names for the bundle's arrays (its field order): a write through an attribute inside a prange is lost
+    (f_int, form2, track2, effort, time, count, off, f_max, form_max, clear, clear_body, clear_rob, s_now,
+     collisions, in_collision, far_for, completion, returns, cost_sum, scored_now, steps, held_cum, ring_dist,
+     ring_held, trapped, trapped_time) = acc  # fmt: skip
     n_robots, n_terms = robot.shape[1], returns.shape[1]
     size = ring_dist.shape[0]
     for q in prange(ids.shape[0]):
@@ -441,12 +479,13 @@ class EpisodeMetrics:
         call(
             ids, c(record.robot, dtype=f64), c(record.team, dtype=f64), c(record.collided, dtype=bool),
             c(record.pose, dtype=f64), c(record.action, dtype=f64), c(record.t, dtype=f64), dt, c(terms, dtype=f64),
-            c(cost, dtype=f64), scored,
-            self._tol2, self.trap_window, self.trap_progress, s["f_int"], s["form2"], s["track2"], s["effort"],
-            s["time"], s["count"], s["off"], self._f_max, self._form_max, self._clear, self._clear_body,
-            self._clear_rob, self._s, self._collisions, self._in_collision, self._far_for, self._completion,
-            self._return, self._cost, self._scored, self._steps, self._held_cum, self._ring_dist, self._ring_held,
-            self._trapped, self._trapped_time,
+            c(cost, dtype=f64), scored, self._tol2, self.trap_window, self.trap_progress,
+            MetricArrays(
+                s["f_int"], s["form2"], s["track2"], s["effort"], s["time"], s["count"], s["off"], self._f_max,
+                self._form_max, self._clear, self._clear_body, self._clear_rob, self._s, self._collisions,
+                self._in_collision, self._far_for, self._completion, self._return, self._cost, self._scored,
+                self._steps, self._held_cum, self._ring_dist, self._ring_held, self._trapped, self._trapped_time,
+            ),
         )  # fmt: skip
 
     def summary(self, b: int) -> dict:
