@@ -1,5 +1,6 @@
 import os
 
+import numba
 import numpy as np
 import pytest
 
@@ -235,3 +236,24 @@ def test_the_parallel_threshold_follows_the_threading_layer():
     assert threshold(VFE_PARALLEL_MIN_BATCH="128") == "128"
     assert threshold(VFE_PARALLEL_MIN_BATCH="0") == str(2**62)
     assert "VFE_PARALLEL_MIN_BATCH must be an integer >= 0" in threshold(VFE_PARALLEL_MIN_BATCH="many")
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two numba threads to choose between")
+def test_one_numba_thread_runs_the_serial_kernels(monkeypatch):
+    """Above the threshold the parallel variant runs, unless this thread has one numba thread (a
+    parallel region on one thread is the serial loop plus its launch)."""
+    import vs_formation_env._jit as jit
+    from vs_formation_env import controllers
+
+    monkeypatch.setattr(jit, "PARALLEL_MIN_BATCH", 64)
+    kernel = controllers._c2_kernel
+    pair = (object(), object())
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(2)
+        assert jit.pick(kernel, 64) is kernel.parallel and jit.pick(kernel, 63) is kernel
+        assert jit.pick_bound(pair, 64) is pair[1] and jit.pick_bound(pair, 63) is pair[0]
+        numba.set_num_threads(1)
+        assert jit.pick(kernel, 10**6) is kernel and jit.pick_bound(pair, 10**6) is pair[0]
+    finally:
+        numba.set_num_threads(before)
