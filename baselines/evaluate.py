@@ -57,9 +57,9 @@ import vs_formation_env as vfe
 from vs_formation_env.config import FIELD_NAMES, NONE_DEFAULT, PATH_LAWS, law_choice
 from vs_formation_env.io import FolderError, folder_lock, replaced_folder, write_json, write_text
 from vs_formation_env.metrics import METRIC_NAMES, TRAJECTORY_HASH
-from vs_formation_env.policies import POLICIES, build_policy, policy_factory
+from vs_formation_env.policies import POLICIES, build_policy
 
-from .jobs import CommaListParser, Job, UsageError, compare, resolve_scenarios, setting_overrides
+from .jobs import CommaListParser, Job, UsageError, compare, resolve_scenarios, run_job, setting_overrides
 from .pool import add_workers_flag, check_workers, run_jobs
 
 SCHEMA_VERSION = 4  # 3: the reward metrics (return, return_<term>, episode_cost); 4: each run's trajectory_hash
@@ -130,14 +130,6 @@ RESULTS_SCHEMA = {
 
 
 # ---- policies --------------------------------------------------------------------------------
-def make_policy(spec: str):
-    """A policy factory from the registry (:data:`vs_formation_env.policies.POLICIES`) or ``module:callable``."""
-    try:
-        return policy_factory(spec)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-
 def check_policy(spec: str) -> None:
     """Build the policy once, so that a spec that does not make a policy fails before anything runs."""
     try:
@@ -232,35 +224,6 @@ def parse_sets(items: list[str] | None) -> dict:
 
 
 # ---- running -------------------------------------------------------------------------------
-def run_job(job: Job, record: bool, progress=None):
-    """Run one job batched; returns (run dicts, trajectory arrays of ``job.record`` or None, sim).
-
-    :param progress: optional ``(simulated time of the furthest env, horizon)`` callback."""
-    sim = vfe.FormationSim(job.scenarios)
-    factory = job.factory if job.factory is not None else make_policy(job.policy_spec)
-    policy = factory()
-    envs = list(job.record) if record else False
-    metrics, traj = vfe.rollout(sim, policy, seed=job.seeds, record_trajectory=envs, progress=progress)
-    runs = [
-        dict(
-            scenario=job.label,
-            policy=job.policy_spec,
-            law=job.law,
-            dt=job.dt,
-            perturb=job.perturb,
-            seed=int(seed),
-            n_robots=sim.n_robots,
-            metrics=m,
-        )
-        for seed, m in zip(job.seeds, metrics, strict=True)
-    ]
-    arrays = None
-    if traj is not None:
-        arrays = traj.arrays()
-        arrays["envs"] = np.asarray(envs, dtype=np.int64)  # the env (seed) of each recorded column
-    return runs, arrays, sim
-
-
 def run_key(r: dict) -> tuple:
     """The cell a run belongs to: (scenario, policy, law, dt, perturb)."""
     return (r["scenario"], r["policy"], r["law"], r["dt"], r["perturb"])
@@ -707,7 +670,7 @@ def run_and_write(
     recording = figures or html or paper
     results = dict(zip(
         (job.key for job in todo),
-        run_jobs(todo, [recording and bool(job.record) for job in todo], workers, bar),
+        run_jobs(todo, [recording and bool(job.record) for job in todo], workers, bar, run=run_job),
         strict=True,
     ))  # fmt: skip
     runs, trajectories = [], {}

@@ -9,7 +9,10 @@ import argparse
 import sys
 from dataclasses import dataclass
 
+import numpy as np
+
 import vs_formation_env as vfe
+from vs_formation_env.policies import policy_factory
 from vs_formation_env.scenarios import SPLITS, TEST_SEEDS, VALIDATION_SEEDS, parse_random_name
 
 from .stats import paired_comparison
@@ -40,7 +43,7 @@ class Job:
     law: str
     dt: float
     perturb: float = 0.0
-    #: makes the policy; default: ``baselines.evaluate.make_policy`` of ``policy_spec``
+    #: makes the policy; default: :func:`make_policy` of ``policy_spec``
     factory: object = None
     #: envs whose trajectory is recorded (for figures and time-window figures); empty: none
     record: tuple = (0,)
@@ -48,6 +51,44 @@ class Job:
     @property
     def key(self) -> tuple:
         return (self.label, self.policy_spec, self.law, self.dt, self.perturb)
+
+
+# ---- running -------------------------------------------------------------------------------
+def make_policy(spec: str):
+    """A policy factory from the registry (:data:`vs_formation_env.policies.POLICIES`) or ``module:callable``."""
+    try:
+        return policy_factory(spec)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def run_job(job: Job, record: bool, progress=None):
+    """Run one job batched; returns (run dicts, trajectory arrays of ``job.record`` or None, sim).
+
+    :param progress: optional ``(simulated time of the furthest env, horizon)`` callback."""
+    sim = vfe.FormationSim(job.scenarios)
+    factory = job.factory if job.factory is not None else make_policy(job.policy_spec)
+    policy = factory()
+    envs = list(job.record) if record else False
+    metrics, traj = vfe.rollout(sim, policy, seed=job.seeds, record_trajectory=envs, progress=progress)
+    runs = [
+        dict(
+            scenario=job.label,
+            policy=job.policy_spec,
+            law=job.law,
+            dt=job.dt,
+            perturb=job.perturb,
+            seed=int(seed),
+            n_robots=sim.n_robots,
+            metrics=m,
+        )
+        for seed, m in zip(job.seeds, metrics, strict=True)
+    ]
+    arrays = None
+    if traj is not None:
+        arrays = traj.arrays()
+        arrays["envs"] = np.asarray(envs, dtype=np.int64)  # the env (seed) of each recorded column
+    return runs, arrays, sim
 
 
 class CommaListParser(argparse.ArgumentParser):

@@ -115,7 +115,6 @@ class _Worker:
                 ok, value = pickle.load(self.process.stdout)
                 self.ran.append(n)
                 ended.put((n, value, None) if ok else (n, None, value))
-            self.process.stdin.close()  # the worker ends at the end of its input
         except Exception as exc:  # noqa: BLE001 - every failure is the parent's to raise
             if self.killed:  # the parent is done with us: nothing to say
                 return
@@ -123,6 +122,11 @@ class _Worker:
                 what = "did not start" if n is None else f"running job {n + 1} ended"
                 exc = RuntimeError(f"a worker {what} (exit code {self.process.poll()})")
             ended.put((n, None, exc))
+            return
+        try:
+            self.process.stdin.close()  # the worker ends at the end of its input
+        except OSError:  # it ended already: every job it took has been reported
+            pass
 
     def kill(self) -> None:
         self.killed = True
@@ -135,7 +139,7 @@ class _Worker:
                 pass
 
 
-def run_jobs(jobs: list, record: list[bool], workers: int = 1, bar=None, here: bool = True) -> list:
+def run_jobs(jobs: list, record: list[bool], workers: int = 1, bar=None, here: bool = True, run=None) -> list:
     """``run_job(job, record)`` of every job, in the jobs' order: ``(runs, trajectory arrays, sim)``.
 
     :param workers: processes at once: this one and ``workers - 1`` worker processes, all taking
@@ -145,9 +149,12 @@ def run_jobs(jobs: list, record: list[bool], workers: int = 1, bar=None, here: b
     :param bar: a :class:`baselines.evaluate._Progress`: a line per job as it starts (one process)
         or as it ends (workers).
     :param here: whether this process takes jobs from the queue too; False: it runs only the jobs
-        that cannot leave it, and the workers all the others."""
-    from .evaluate import run_job
+        that cannot leave it, and the workers all the others.
+    :param run: what runs a job in this process (default :func:`baselines.jobs.run_job`; a worker
+        always runs that one)."""
+    from .jobs import run_job as default
 
+    run_job = default if run is None else run
     helpers = min(workers, len(jobs)) - 1
     small = sum(len(job.seeds) for job in jobs) < MIN_RUNS
     if helpers < 1 or small or not any(_portable(job) for job in jobs):  # one process: one job after another
@@ -220,7 +227,7 @@ def _serve(threads: int) -> int:
     source, sink = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # a policy that prints does not write into the results
     import vs_formation_env as vfe
-    from baselines.evaluate import Job, run_job
+    from baselines.jobs import Job, run_job
 
     warm = vfe.get_scenario("paper_set1", time_limit=0.05)  # five steps of C1: the kernels loaded before a job is taken
     run_job(Job("warm-up", [warm], [0], "c1", warm.path_law, warm.dt), record=False)

@@ -198,9 +198,9 @@ def test_the_evaluator_passes_workers_through(monkeypatch, tmp_path):
     seen = []
     real = pool.run_jobs
 
-    def spy(jobs, record, workers=1, bar=None):
+    def spy(jobs, record, workers=1, bar=None, run=None):
         seen.append(workers)
-        return real(jobs, record, 1, bar)
+        return real(jobs, record, 1, bar, run=run)
 
     monkeypatch.setattr(evaluate, "run_jobs", spy)
     args = ["--policy", "zero", "--policy", "c1", "--no-figures", "--quiet", "--workers", "3"]
