@@ -98,6 +98,8 @@ CHEAP: dict = {
     ("vs_formation_env", "--gif"): ["--every", "1000"],
     # one block of 2 steps at B = 8: the loop and its printout, not a measurement
     "benchmarks/batched_closed_loop.py": ["--steps", "2", "--batches", "8", "--repeats", "1"],
+    # one round at B = 10: three fresh processes and their printout, not a measurement
+    "benchmarks/large_batch.py": ["--batches", "10", "--repeats", "1"],
 }
 
 #: Cheap settings no flag reaches: ``{tool: {dotted name: value}}``, set while the tool runs (``"*"``:
