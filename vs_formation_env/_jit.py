@@ -340,7 +340,7 @@ def pick(kernel, batch: int):
     """The serial or parallel variant of a :func:`jit_parallel` kernel: the parallel one for a batch
     of at least :data:`PARALLEL_MIN_BATCH` envs when this thread may use more than one numba thread
     (with one, as in each process of an evaluation's ``--workers``, a parallel region is the serial
-    loop plus its launch: 5-18% of a C1 evaluation, ``benchmarks/evaluation_cli.py``)."""
+    loop plus its launch)."""
     return kernel.parallel if batch >= PARALLEL_MIN_BATCH and numba.get_num_threads() > 1 else kernel
 
 

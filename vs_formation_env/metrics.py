@@ -289,10 +289,10 @@ def _update_kernel(ids, robot, team, collided, pose, action, t, dt, terms, cost,
         h = dt[b]
         if scored:
             for j in range(n_terms):
-                acc = 0.0
+                total = 0.0
                 for i in range(n_robots):
-                    acc += terms[b, i, j]
-                returns[b, j] += acc
+                    total += terms[b, i, j]
+                returns[b, j] += total
             cost_sum[b] += _numpy_sum(cost[b])
             scored_now[b] = True
         f = team[b, T_FOBJ]
