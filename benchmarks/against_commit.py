@@ -16,7 +16,10 @@ Workloads (each uses only names both versions have):
 * ``single``: one ``FormationParallelEnv`` on ``paper_set1`` stepped with fixed actions (dicts in,
   dicts out, reset at the episode's end): the one-env step;
 * ``batch``: ``FormationSim`` + ``C1Policy`` on ``--batch`` copies of ``paper_set1``: the batched
-  closed loop.
+  closed loop;
+* ``reset``: one env at a time of a ``FormationSim`` over 64 random medium fields
+  (``random_field_sampler``) reset afresh, as a vector env resets the envs whose episode ended
+  (rate in resets per second).
 """
 
 from __future__ import annotations
@@ -68,14 +71,23 @@ def closed_loop(steps):
         sim.step(c1.act(sim))
     return steps * batch / (time.perf_counter() - t0)
 
-blocks = {"single": single, "batch": closed_loop}
+fields = FormationSim(vfe.random_field_sampler("medium"), n_envs=64)
+fields.reset(seed=0)
+
+def partial_reset(steps):
+    t0 = time.perf_counter()
+    for k in range(steps):
+        fields.reset(env_ids=[k % 64])
+    return steps / (time.perf_counter() - t0)
+
+blocks = {"single": single, "batch": closed_loop, "reset": partial_reset}
 for line in sys.stdin:
     name, steps = line.split()
     print(json.dumps(blocks[name](int(steps))), flush=True)
 """
 
 #: Timed steps per block of each workload (about half a second each on a 2-core machine).
-STEPS = {"single": 8000, "batch": 120}
+STEPS = {"single": 8000, "batch": 120, "reset": 1000}
 
 
 def export(rev: str, into: pathlib.Path) -> pathlib.Path:

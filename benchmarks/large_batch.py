@@ -1,22 +1,23 @@
 """Building and resetting large batches: wall time and memory per env, against VMAS.
 
     python benchmarks/large_batch.py                       # B = 1,000 and 10,000
-    python benchmarks/large_batch.py --batches 1000 10000 100000 --repeats 3
+    python benchmarks/large_batch.py --batches 10000 100000 1000000 --repeats 3
 
 Each case runs in a fresh process (so memory is that of the batch alone) and prints its times and
 the growth of the process's resident memory (``/proc/self/statm``) from before the batch was built:
 
 * ``random``: ``FormationSim(random_field_sampler("medium", "train"), n_envs=B)`` and its
-  ``reset(seed=0)``, which draws and builds a new random medium field for every env (the training
-  scenario ``random_medium_train``);
+  ``reset(seed=0)``, which draws a new random medium field for every env (the training scenario
+  ``random_medium_train``), in compiled code, straight into the simulator's arrays;
+* ``per-env``: the same fields through the simulator's per-env path (the sampler behind a plain
+  callable, so each env's field is a ``Scenario`` built in Python), the way every reset went before
+  the compiled draw; only up to ``--per-env-max`` envs (it is some 500 times slower);
 * ``fixed``: ``FormationSim(paper_set1(), n_envs=B)`` and its ``reset(seed=0)``: one scenario for
   every env, so the reset only places the robots;
 * ``vmas`` (the peer, in the same run when VMAS is installed: ``pip install -e ".[bench]"``):
   ``vmas.make_env("navigation", num_envs=B, n_agents=3)`` on the CPU and its ``reset()``.
 
-A reset of ours is per-env Python (each env's generator, field and placement), so its cost grows
-linearly with B: the per-env figures of B = 10,000 carry over to larger batches. The cases of a
-batch size alternate (random, fixed, vmas), ``--repeats`` times, and the medians are printed.
+The cases of a batch size alternate, ``--repeats`` times, and the medians are printed.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import statistics
 import subprocess
 import sys
 
-CASES = ("random", "fixed", "vmas")
+CASES = ("random", "per-env", "fixed", "vmas")
 
 _CHILD = r"""
 import json, os, sys, time
@@ -51,7 +52,10 @@ if case == "vmas":
 else:
     import vs_formation_env as vfe
     from vs_formation_env.scenarios import paper_set1, random_field_sampler
-    source = random_field_sampler("medium", "train") if case == "random" else paper_set1()
+    source = paper_set1() if case == "fixed" else random_field_sampler("medium", "train")
+    if case == "per-env":
+        sampler = source
+        source = lambda rng: sampler(rng)  # a plain callable: the per-env path
     small = vfe.FormationSim(source, n_envs=2); small.reset(seed=0)  # kernels loaded before the timing
     before = rss(); t0 = time.perf_counter()
     sim = vfe.FormationSim(source, n_envs=B)
@@ -68,20 +72,24 @@ def run_case(case: str, batch: int) -> dict | None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--batches", type=int, nargs="+", default=[1000, 10000], help="batch sizes B")
-    ap.add_argument("--repeats", type=int, default=3, help="rounds of the three cases per batch size")
+    ap.add_argument("--repeats", type=int, default=3, help="rounds of the cases per batch size")
+    ap.add_argument("--per-env-max", type=int, default=10000, help="the largest B of the per-env case")
     args = ap.parse_args(argv)
     print(f"{os.cpu_count()} CPUs, Python {sys.version.split()[0]}; {args.repeats} rounds; medians")
     for batch in args.batches:
         seen: dict[str, list[dict]] = {case: [] for case in CASES}
         for _ in range(args.repeats):
             for case in CASES:
+                if case == "per-env" and batch > args.per_env_max:
+                    continue
                 got = run_case(case, batch)
                 if got is not None:
                     seen[case].append(got)
         for case in CASES:
             rows = seen[case]
             if not rows:
-                print(f"B={batch} {case}: skipped (not installed)")
+                why = "more than --per-env-max envs" if case == "per-env" else "not installed"
+                print(f"B={batch} {case}: skipped ({why})")
                 continue
             build, reset, memory = (statistics.median(r[k] for r in rows) for k in ("build", "reset", "memory"))
             per_env = (build + reset) / batch * 1e6

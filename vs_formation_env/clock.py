@@ -42,9 +42,11 @@ class EpisodeClock:
     def reset(self, rec: StepRecord, env_ids=None) -> None:
         """Start the clock of the given envs (default: all) at the reset state ``rec``."""
         ids = np.arange(self.sim.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
-        for b in ids:
-            self.step_limit[b] = self.step_limit_for(self.sim.scenarios[b])
-            self.settle[b] = self.sim.scenarios[b].settle_time
+        if self.max_steps is not None:
+            self.step_limit[ids] = self.max_steps
+        else:  # step_limit_for, for every env at once (the simulator holds each one's limit and dt)
+            self.step_limit[ids] = np.ceil(self.sim.time_limits[ids] / self.sim.dt[ids] - 1e-9)
+        self.settle[ids] = self.sim.settle_times[ids]
         self.reached_at[ids] = np.where(rec.at_end[ids], 0.0, np.inf)
 
     def step_limit_for(self, sc) -> int:

@@ -202,6 +202,48 @@ def _check_point(name, value):
     return arr
 
 
+#: Kinds of move of :func:`piecewise` in :func:`piecewise_table`.
+LINE, ARC = 0, 1
+
+
+@jit
+def piecewise_table(x, y, heading, kinds, sizes, angles, speed, table):
+    """The segment rows of a path of lines and arcs (:func:`piecewise`) into ``table`` (one row per
+    move); returns the path's ``s_end``. Move ``n`` is a line of length ``sizes[n]`` (``kinds[n] ==
+    LINE``) or an arc of radius ``sizes[n]`` through ``angles[n]`` degrees (``ARC``; positive: left).
+    The one implementation of the geometry, for :func:`piecewise` and the compiled random fields."""
+    th, s0 = heading, 0.0
+    for n in range(kinds.shape[0]):
+        row = table[n]
+        row[:] = 0.0
+        row[S0] = s0
+        if kinds[n] == LINE:
+            length = sizes[n]
+            c, sn = math.cos(th), math.sin(th)
+            duration = length / speed
+            row[X_POLY], row[X_POLY + 1] = x, speed * c
+            row[Y_POLY], row[Y_POLY + 1] = y, speed * sn
+            x, y = x + length * c, y + length * sn
+        else:
+            radius = sizes[n]
+            angle = angles[n] * (math.pi / 180.0)  # math.radians
+            sigma = math.copysign(1.0, angle)
+            cx = x + sigma * radius * -math.sin(th)
+            cy = y + sigma * radius * math.cos(th)
+            phi0 = th - sigma * math.pi / 2
+            omega = sigma * speed / radius
+            duration = radius * abs(angle) / speed
+            row[X_POLY], row[Y_POLY] = cx, cy
+            row[X_SIN], row[X_SIN + 1], row[X_SIN + 2] = radius, omega, phi0 + math.pi / 2
+            row[Y_SIN], row[Y_SIN + 1], row[Y_SIN + 2] = radius, omega, phi0
+            phi = phi0 + omega * duration
+            x, y = cx + radius * math.cos(phi), cy + radius * math.sin(phi)
+            th += angle
+        row[DURATION] = duration
+        s0 += duration
+    return s0
+
+
 def piecewise(start: Sequence[float], heading: float, moves: Sequence[Sequence], speed: float = 0.2) -> Path:
     """A path of straight lines and circular arcs driven at constant ``speed``.
 
@@ -217,44 +259,23 @@ def piecewise(start: Sequence[float], heading: float, moves: Sequence[Sequence],
     _check_positive("speed", speed)
     if not isinstance(moves, (list, tuple)) or len(moves) == 0:
         raise ValueError("moves must be a list of at least one ('line', length) or ('arc', radius, angle_deg)")
-    rows, s0 = [], 0.0
+    kinds, sizes, angles = np.zeros(len(moves), np.int64), np.zeros(len(moves)), np.zeros(len(moves))
     for n, move in enumerate(moves):
         if not isinstance(move, (list, tuple)):
             raise ValueError(f"moves[{n}] must be ('line', length) or ('arc', radius, angle_deg), got {shown(move)}")
         kind = move[0] if len(move) else None
         if kind == "line" and len(move) == 2:
-            length = _check_positive(f"moves[{n}] line length", move[1])
-            c, sn = math.cos(th), math.sin(th)
-            duration = length / speed
-            rows.append(_row(s0, duration, (p[0], speed * c, 0, 0), (p[1], speed * sn, 0, 0)))
-            p = p + length * np.array([c, sn])
+            kinds[n], sizes[n] = LINE, _check_positive(f"moves[{n}] line length", move[1])
         elif kind == "arc" and len(move) == 3:
-            radius = _check_positive(f"moves[{n}] arc radius", move[1])
+            kinds[n], sizes[n] = ARC, _check_positive(f"moves[{n}] arc radius", move[1])
             angle = real(move[2])
             if angle is None or not (math.isfinite(angle) and angle != 0.0):
                 raise ValueError(f"moves[{n}] arc angle must be finite and non-zero, got {shown(move[2])}")
-            angle = math.radians(angle)
-            sigma = math.copysign(1.0, angle)
-            centre = p + sigma * radius * np.array([-math.sin(th), math.cos(th)])
-            phi0 = th - sigma * math.pi / 2
-            omega = sigma * speed / radius
-            duration = radius * abs(angle) / speed
-            rows.append(
-                _row(
-                    s0,
-                    duration,
-                    (centre[0], 0, 0, 0),
-                    (centre[1], 0, 0, 0),
-                    x_sin=[(radius, omega, phi0 + math.pi / 2)],
-                    y_sin=[(radius, omega, phi0)],
-                )
-            )
-            phi = phi0 + omega * duration
-            p = centre + radius * np.array([math.cos(phi), math.sin(phi)])
-            th += angle
+            angles[n] = angle
         else:
             raise ValueError(f"moves[{n}] must be ('line', length) or ('arc', radius, angle_deg), got {shown(move)}")
-        s0 += duration
+    table = np.zeros((len(moves), ROW))
+    s0 = piecewise_table(float(p[0]), float(p[1]), th, kinds, sizes, angles, float(speed), table)
     spec = dict(
         kind="piecewise",
         start=[float(v) for v in start],
@@ -262,7 +283,7 @@ def piecewise(start: Sequence[float], heading: float, moves: Sequence[Sequence],
         moves=[list(m) for m in moves],
         speed=float(speed),
     )
-    return Path(np.array(rows), s0, "piecewise", spec)
+    return Path(table, s0, "piecewise", spec)
 
 
 def line(start: Sequence[float], end: Sequence[float], speed: float = 0.2) -> Path:

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import paths
+from . import fields, paths, streams
 from .checks import shown
 from .config import Obstacle, Scenario, check_choice, check_int, check_number
 
@@ -211,34 +211,8 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train", n_r
     check_choice("split", split, tuple(SPLITS))
     lo, hi = SPLITS[split]
     seed = check_int("seed", seed, low=lo, high=hi - 1)
-    rng = np.random.default_rng([seed, list(LEVELS).index(level)])
-    lv = LEVELS[level]
-    moves = []
-    for _ in range(lv.n_moves):
-        if rng.random() < 0.5:
-            moves.append(("line", float(rng.uniform(1.0, 2.5))))
-        else:
-            moves.append(("arc", float(rng.uniform(1.2, 2.5)), float(rng.choice([-1, 1]) * rng.uniform(45, 120))))
-    path = paths.piecewise((0.0, 0.0), 0.0, [("line", 1.0)] + moves, 0.2)
+    path, obstacles = _draw(level, seed)
     offsets = team_offsets(team)
-    start = path.evaluate(0.0)[0]
-    obstacles: list[Obstacle] = []
-    tries = 0
-    while len(obstacles) < lv.n_obstacles and tries < 1000:
-        tries += 1
-        big = rng.random() < lv.large_fraction
-        r, R = (0.4, 0.65) if big else (0.2, 0.3)
-        s = rng.uniform(min(10.0, path.s_end / 2), path.s_end)
-        ev = path.evaluate(s)
-        normal = np.array([-ev[1, 1], ev[1, 0]]) / np.hypot(*ev[1])
-        centre = ev[0] + normal * rng.choice([-1.0, 1.0]) * rng.uniform(*lv.gap)
-        if np.hypot(*(centre - start)) < R + 1.5:
-            continue
-        if any(np.hypot(centre[0] - o.x, centre[1] - o.y) < R + o.R for o in obstacles):
-            continue
-        obstacles.append(Obstacle(float(centre[0]), float(centre[1]), r, R))
-    if lv.moving_fraction > 0.0:  # drawn after the static field, so the other levels draw as before
-        obstacles = [_swinging(o, path, rng) if rng.random() < lv.moving_fraction else o for o in obstacles]
     return Scenario(
         name=f"random_{level}_{split}_{seed}",
         path=path,
@@ -247,16 +221,46 @@ def random_field(level: str = "medium", seed: int = 0, split: str = "train", n_r
         path_law="P2",
         description=f"Random field, level {level}, {split} seed {seed}.",
         meta=dict(suite="random", level=level, split=split, seed=seed),
-        **dict(lv.world),
+        **dict(LEVELS[level].world),
     )
 
 
-def _swinging(o: Obstacle, path: paths.Path, rng: np.random.Generator) -> Obstacle:
-    """``o`` swinging across the path at its nearest point, with a random amplitude, period and
-    phase (drawn in that order)."""
-    amp = float(rng.uniform(*SWING_AMPLITUDE))
-    period = float(rng.uniform(*SWING_PERIOD))
-    return swinging(o, path, amp, period, float(rng.uniform(-math.pi, math.pi)))
+def level_row(level: str) -> np.ndarray:
+    """The numbers of level ``level`` as :func:`.fields.draw_field` takes them."""
+    lv = LEVELS[level]
+    return np.array(
+        [lv.n_moves, lv.n_obstacles, lv.large_fraction, *lv.gap, lv.moving_fraction, *SWING_AMPLITUDE, *SWING_PERIOD],
+        dtype=np.float64,
+    )
+
+
+def _draw(level: str, seed: int) -> tuple[paths.Path, list[Obstacle]]:
+    """The path and obstacles of field ``seed`` of ``level`` (:mod:`.fields` draws them)."""
+    lv = LEVELS[level]
+    st = np.empty(streams.N_WORDS, dtype=np.uint64)
+    streams.seed_pair(seed, list(LEVELS).index(level), st)
+    kinds, sizes, angles = (np.zeros(lv.n_moves + 1, dtype) for dtype in (np.int64, np.float64, np.float64))
+    table = np.zeros((lv.n_moves + 1, paths.ROW))
+    rows = np.zeros((lv.n_obstacles, fields.N_FIELD_COLS))
+    _, kept = fields.draw_field(st, level_row(level), kinds, sizes, angles, table, rows)
+    moves = [
+        ("line", float(sizes[m])) if kinds[m] == paths.LINE else ("arc", float(sizes[m]), float(angles[m]))
+        for m in range(lv.n_moves + 1)
+    ]
+    path = paths.piecewise((0.0, 0.0), 0.0, moves, fields.FIELD_SPEED)
+    obstacles = [
+        Obstacle(*(float(v) for v in row[: fields.F_BIG_R + 1]))
+        if row[fields.F_PERIOD] == 0.0
+        else Obstacle(
+            *(float(v) for v in row[: fields.F_BIG_R + 1]),
+            ax=float(row[fields.F_AX]),
+            ay=float(row[fields.F_AY]),
+            period=float(row[fields.F_PERIOD]),
+            phase=float(row[fields.F_PHASE]),
+        )
+        for row in rows[:kept]
+    ]
+    return path, obstacles
 
 
 def swinging(o: Obstacle, path: paths.Path, amplitude: float, period: float, phase: float) -> Obstacle:
@@ -264,11 +268,8 @@ def swinging(o: Obstacle, path: paths.Path, amplitude: float, period: float, pha
     along the line from that point through ``o``'s centre (the path's normal where ``o`` lies on
     the path), period ``period`` s, phase ``phase`` rad (the dynamic level's moving obstacles, and
     the task suite's obstacle-speed axis)."""
-    pts = path.points(400)
-    near = pts[np.argmin(np.hypot(pts[:, 0] - o.x, pts[:, 1] - o.y))]
-    across = np.array([o.x, o.y]) - near
-    norm = float(np.hypot(*across))
-    across = across / norm if norm > 1e-9 else np.array([0.0, 1.0])
+    ux, uy = fields.across_path(path.table, path.n_segments, path.s_end, o.x, o.y)
+    across = np.array([ux, uy])
     return Obstacle(
         o.x,
         o.y,
@@ -291,6 +292,22 @@ def check_team_sizes(team_sizes) -> tuple[int, ...]:
     return sizes
 
 
+#: The parts of a random field's Scenario that differ from seed to seed and that an override may replace.
+FIELD_PARTS = frozenset({"path", "obstacles", "offsets"})
+
+
+class FieldDraws(NamedTuple):
+    """What the simulator's compiled reset needs to draw a :class:`RandomFieldSampler`'s fields."""
+
+    level_index: int  #: the level's place in :data:`LEVELS` (the second word of a field's seed)
+    level: np.ndarray  #: :func:`level_row`
+    lo: int  #: the split's seeds are ``[lo, hi)``
+    hi: int
+    #: a field of the sampler: every setting of its Scenario but the path, its end ``s_end``, the
+    #: obstacles and whether one moves is the same for every field
+    template: Scenario
+
+
 class RandomFieldSampler:
     """A ``rng -> Scenario`` callable for :class:`FormationSim`: each reset draws a seed of the
     split from the env's generator and builds that random field. A plain class, so envs over a
@@ -300,10 +317,24 @@ class RandomFieldSampler:
         check_choice("level", level, tuple(LEVELS))
         self.lo, self.hi = SPLITS[check_choice("split", split, tuple(SPLITS))]
         self.level, self.split, self.overrides = level, split, dict(overrides)
-        random_field(level, self.lo, split, **overrides)  # validate the overrides once, up front
+        self._template = random_field(level, self.lo, split, **overrides)  # validates the overrides up front
 
     def __call__(self, rng: np.random.Generator) -> Scenario:
-        return random_field(self.level, int(rng.integers(self.lo, self.hi)), self.split, **self.overrides)
+        return self.scenario(int(rng.integers(self.lo, self.hi)))
+
+    def scenario(self, seed: int) -> Scenario:
+        """The field of seed ``seed`` (what a reset that drew ``seed`` loads)."""
+        return random_field(self.level, seed, self.split, **self.overrides)
+
+    def compiled_fields(self) -> FieldDraws | None:
+        """How the simulator draws this sampler's fields in compiled code (:mod:`.fields`), for a
+        batch at once and without a ``Scenario`` per env; None when an override replaces a part of
+        the field (its path, obstacles or offsets), which only :meth:`scenario` builds, or when a
+        subclass draws its own way (its ``__call__`` or ``scenario``)."""
+        mine = type(self).__call__ is RandomFieldSampler.__call__ and type(self).scenario is RandomFieldSampler.scenario
+        if FIELD_PARTS & set(self.overrides) or not mine:
+            return None
+        return FieldDraws(list(LEVELS).index(self.level), level_row(self.level), self.lo, self.hi, self._template)
 
     def __repr__(self) -> str:
         return f"RandomFieldSampler({self.level!r}, {self.split!r}, **{self.overrides!r})"

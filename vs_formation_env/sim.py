@@ -24,7 +24,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
-from ._jit import bound_pair, jit, jit_parallel, pick_bound
+from . import streams
+from ._jit import bound_pair, jit, jit_parallel, pick, pick_bound
 from .config import Scenario, all_finite
 from .disturbances import (
     SENSE_TRUNCATION,
@@ -36,7 +37,8 @@ from .disturbances import (
     sense,
     stream_pair,
 )
-from .dynamics import arc_step, saturate, to_body, wrap_angle, wrap_angles
+from .dynamics import arc_step, saturate, to_body, wrap_angle
+from .fields import F_AX, F_AY, F_BIG_R, F_PERIOD, F_PHASE, F_X, F_Y, N_FIELD_COLS, draw_field
 from .formation import LAW_CODES, centre_frame, formation_error_term, path_rate, place_holder
 from .paths import ROW, path_eval
 from .potential import gamma_term, in_singular_region
@@ -119,6 +121,7 @@ from .record import (
     X,
     Y,
 )
+from .streams import N_WORDS, next_uint64, seed_pair, standard_normal
 
 #: ``s`` within this fraction of ``s_end`` counts as the end of the path.
 S_END_TOL = 1e-12
@@ -430,6 +433,75 @@ def _desired_start(tab, nseg, offsets, out):
         out[i, 0], out[i, 1], out[i, 2] = xd, yd, thd
 
 
+@jit_parallel
+def _start_kernel(ids, rng, noise, tab, nseg, offsets, init_noise, poses, pose, keys):
+    """Start the envs ``ids``: each one's noise key, one 64-bit draw of its noise generator
+    (``noise[q]``, :mod:`.streams`), and its robots on their place-holders at ``s = 0`` plus the
+    scenario's initial noise ``init_noise[q] = (position, heading)`` (standard deviations), drawn
+    from the env's generator ``rng[q]`` as ``rng.normal(0, 1, (N, 2))`` and then
+    ``rng.normal(0, 1, N)``, or at ``poses[q]`` when ``poses`` has a row per env (the draws are
+    made all the same); headings wrapped into ``[-pi, pi)``."""
+    n_robots = offsets.shape[1]
+    for q in prange(ids.shape[0]):
+        b = ids[q]
+        keys[b] = next_uint64(noise[q])
+        start = pose[b]
+        _desired_start(tab[b], nseg[b], offsets[b], start)
+        for i in range(n_robots):
+            for c in range(2):
+                start[i, c] += (0.0 + 1.0 * standard_normal(rng[q])) * init_noise[q, 0]
+        for i in range(n_robots):
+            start[i, 2] += (0.0 + 1.0 * standard_normal(rng[q])) * init_noise[q, 1]
+        if poses.shape[0] == ids.shape[0]:
+            start[:, :] = poses[q]
+        for i in range(n_robots):
+            start[i, 2] = wrap_angle(start[i, 2])
+
+
+@jit_parallel
+def _field_kernel(ids, rng, level_index, level, lo, hi, tab, nseg, obst, motion, nobst, seeds, s_end, moving):
+    """A random field for each env of ``ids`` (:mod:`.fields`), written into the simulator's arrays:
+    its seed ``seeds[q]`` drawn in ``[lo, hi)`` from the env's generator ``rng[q]``
+    (``rng.integers(lo, hi)``), the field from ``default_rng([seed, level_index])``; its path's
+    end into ``s_end[q]`` and whether an obstacle moves into ``moving[q]``."""
+    n_moves, n_obstacles = int(level[0]), int(level[1])
+    for q in prange(ids.shape[0]):
+        b = ids[q]
+        seeds[q] = streams.integers(rng[q], lo, hi)
+        field_rng = np.empty(N_WORDS, dtype=np.uint64)
+        seed_pair(seeds[q], level_index, field_rng)
+        kinds = np.empty(n_moves + 1, dtype=np.int64)
+        sizes, angles = np.empty(n_moves + 1), np.empty(n_moves + 1)
+        rows = np.zeros((n_obstacles, N_FIELD_COLS))
+        s_end[q], kept = draw_field(field_rng, level, kinds, sizes, angles, tab[b], rows)
+        nseg[b], nobst[b] = n_moves + 1, kept
+        obst[b, :, :] = 0.0
+        motion[b, :, :] = 0.0
+        moves = False
+        for k in range(kept):
+            row = rows[k]
+            obst[b, k, O_X], obst[b, k, O_Y], obst[b, k, O_R], obst[b, k, O_BIG_R] = (
+                row[F_X],
+                row[F_Y],
+                row[2],
+                row[F_BIG_R],
+            )
+            omega = 0.0
+            if row[F_PERIOD] > 0.0 and (row[F_AX] != 0.0 or row[F_AY] != 0.0):  # Obstacle.omega
+                omega = 2.0 * math.pi / row[F_PERIOD]
+            m = motion[b, k]
+            m[M_X], m[M_Y], m[M_AX], m[M_AY], m[M_OMEGA], m[M_PHASE] = (
+                row[F_X],
+                row[F_Y],
+                row[F_AX],
+                row[F_AY],
+                omega,
+                row[F_PHASE],
+            )
+            moves = moves or omega != 0.0
+        moving[q] = moves
+
+
 def scenario_params(sc: Scenario) -> np.ndarray:
     """The per-env parameter vector of the kernels for scenario ``sc``."""
     p = np.zeros(N_PARAMS)
@@ -576,6 +648,40 @@ def check_actions(actions, n_envs: int, n_robots: int) -> np.ndarray:
     return a
 
 
+class ScenarioList(Sequence):
+    """The Scenario of each env of a :class:`FormationSim` (``sim.scenarios[b]``).
+
+    After a reset drawn in compiled code (a :class:`.RandomFieldSampler`), an env holds only its
+    field's seed; its Scenario is built from the seed when first asked for, and is the one
+    :meth:`.RandomFieldSampler.scenario` builds."""
+
+    def __init__(self, first: Scenario, n_envs: int, source):
+        self._items = [first] * n_envs
+        self._seeds = np.full(n_envs, -1, dtype=np.int64)  # >= 0: not built yet
+        self._source = source
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, b):
+        if isinstance(b, slice):
+            return [self[k] for k in range(*b.indices(len(self)))]
+        b = range(len(self))[b]  # an index error as a list gives it
+        if self._seeds[b] >= 0:
+            self._items[b] = self._source.scenario(int(self._seeds[b]))
+            self._seeds[b] = -1
+        return self._items[b]
+
+    def put(self, idx: np.ndarray, scs: Sequence[Scenario]) -> None:
+        for b, sc in zip(idx.tolist(), scs, strict=True):
+            self._items[b] = sc
+        self._seeds[idx] = -1
+
+    def pending(self, idx: np.ndarray, seeds: np.ndarray) -> None:
+        """The envs ``idx`` now hold the fields of ``seeds`` (built when asked for)."""
+        self._seeds[idx] = seeds
+
+
 class FormationSim:
     """B formation tasks of N unicycle robots each, stepped together.
 
@@ -617,18 +723,22 @@ class FormationSim:
         first = self._draw(0, np.random.default_rng(0)) if callable(self._source) else self._scenario_for(0)
         self.n_robots = first.n_robots
         B, N = self.n_envs, self.n_robots
-        self.scenarios: list[Scenario] = [first] * B
-        self.rngs = [np.random.default_rng(b) for b in range(B)]
+        self.scenarios = ScenarioList(first, B, self._source)
+        # each env's generator and noise generator, as PCG64 states (streams): default_rng(b) and
+        # default_rng([b, NOISE_STREAM]) until a seeded reset
+        self._rng = streams.seed_states(np.arange(B))
+        self._noise = streams.seed_states(np.arange(B), NOISE_STREAM)
         self._tab = np.zeros((B, max(first.path.n_segments, 1), ROW))
         self._nseg = np.ones(B, dtype=np.int64)
         self._obst = np.zeros((B, max(len(first.obstacles), 1), N_OBSTACLE_COLS))
         self._nobst = np.zeros(B, dtype=np.int64)
         self._motion = np.zeros((B, self._obst.shape[1], N_MOTION_COLS))
         self._fail_t = np.full((B, N), np.inf)
+        self._time_limit = np.zeros(B)  # each env's Scenario.episode_time_limit and settle_time, s
+        self._settle = np.zeros(B)
         self._queue = np.zeros((B, first.actuation_delay + 1, N, 2))  # the delayed commands
         self._keys = np.zeros(B, dtype=np.uint64)  # each env's noise key (drawn at reset)
         self._obstacle_views = self._key_view = None  # read-only views, made on first use
-        self._noise_rngs = [np.random.default_rng([b, NOISE_STREAM]) for b in range(B)]
         self._offsets = np.zeros((B, N, 2))
         self.params = np.zeros((B, N_PARAMS))
         self.pose = np.zeros((B, N, 3))
@@ -659,9 +769,11 @@ class FormationSim:
         return sc
 
     def _load(self, b: int, sc: Scenario) -> None:
-        if sc.n_robots != self.n_robots:
-            raise ValueError(f"scenario {sc.name!r} has {sc.n_robots} robots; this simulator has {self.n_robots}")
-        nseg, nobs = sc.path.n_segments, len(sc.obstacles)
+        self._load_many(np.array([b], dtype=np.int64), [sc])
+
+    def _grow(self, nseg: int, nobs: int, delay: int) -> None:
+        """Room in the per-env tables for ``nseg`` path segments, ``nobs`` obstacles and an
+        actuation delay of ``delay`` steps."""
         if nseg > self._tab.shape[1]:
             self._tab = np.concatenate([self._tab, np.zeros((self.n_envs, nseg - self._tab.shape[1], ROW))], 1)
         if nobs > self._obst.shape[1]:
@@ -669,23 +781,60 @@ class FormationSim:
             self._obst = np.concatenate([self._obst, grow], 1)
             grow = np.zeros((self.n_envs, nobs - self._motion.shape[1], N_MOTION_COLS))
             self._motion = np.concatenate([self._motion, grow], 1)
-        if sc.actuation_delay + 1 > self._queue.shape[1]:
-            grow = np.zeros((self.n_envs, sc.actuation_delay + 1 - self._queue.shape[1], self.n_robots, 2))
+        if delay + 1 > self._queue.shape[1]:
+            grow = np.zeros((self.n_envs, delay + 1 - self._queue.shape[1], self.n_robots, 2))
             self._queue = np.concatenate([self._queue, grow], 1)
         self._remember_arrays()  # the arrays above may be new
-        self._tab[b, :nseg] = sc.path.table
-        self._nseg[b] = nseg
-        self._obst[b] = 0.0
-        self._obst[b, :nobs, : O_BIG_R + 1] = [(o.x, o.y, o.r, o.R) for o in sc.obstacles] if nobs else np.zeros((0, 4))
-        self._motion[b] = 0.0
-        self._motion[b, :nobs] = [o.motion_row() for o in sc.obstacles] if nobs else np.zeros((0, N_MOTION_COLS))
-        self._nobst[b] = nobs
-        self._fail_t[b] = np.inf
-        for robot, time in sc.failures:
-            self._fail_t[b, robot] = time
-        self._offsets[b] = sc.offsets
-        self.params[b] = scenario_params(sc)
-        self.scenarios[b] = sc
+
+    def _load_many(self, idx: np.ndarray, scs: Sequence[Scenario]) -> None:
+        """Scenario ``scs[q]`` into env ``idx[q]``'s arrays; the envs of one Scenario object together."""
+        groups: dict[int, list[int]] = {}
+        for q, sc in enumerate(scs):
+            if sc.n_robots != self.n_robots:
+                raise ValueError(f"scenario {sc.name!r} has {sc.n_robots} robots; this simulator has {self.n_robots}")
+            groups.setdefault(id(sc), []).append(q)
+        for qs in groups.values():
+            sc, envs = scs[qs[0]], idx[qs]
+            nseg, nobs = sc.path.n_segments, len(sc.obstacles)
+            self._grow(nseg, nobs, sc.actuation_delay)
+            self._tab[envs, :nseg] = sc.path.table
+            self._nseg[envs] = nseg
+            self._obst[envs] = 0.0
+            if nobs:
+                self._obst[envs, :nobs, : O_BIG_R + 1] = [(o.x, o.y, o.r, o.R) for o in sc.obstacles]
+            self._motion[envs] = 0.0
+            if nobs:
+                self._motion[envs, :nobs] = [o.motion_row() for o in sc.obstacles]
+            self._nobst[envs] = nobs
+            self._fail_t[envs] = np.inf
+            for robot, time in sc.failures:
+                self._fail_t[envs, robot] = time
+            self._offsets[envs] = sc.offsets
+            self.params[envs] = scenario_params(sc)
+            self._time_limit[envs], self._settle[envs] = sc.episode_time_limit, sc.settle_time
+        self.scenarios.put(idx, scs)
+
+    def _load_fields(self, idx: np.ndarray, rng: np.ndarray, draws) -> None:
+        """A new random field for each env ``idx[q]``, drawn in compiled code from its generator
+        state ``rng[q]`` (advanced), straight into the arrays (:meth:`.RandomFieldSampler.compiled_fields`)."""
+        tpl = draws.template
+        n_moves, n_obstacles = int(draws.level[0]), int(draws.level[1])
+        self._grow(n_moves + 1, n_obstacles, tpl.actuation_delay)
+        seeds, s_end, moving = np.empty(len(idx), dtype=np.int64), np.empty(len(idx)), np.empty(len(idx), np.bool_)
+        pick(_field_kernel, len(idx))(
+            idx, rng, draws.level_index, draws.level, draws.lo, draws.hi,
+            self._tab, self._nseg, self._obst, self._motion, self._nobst, seeds, s_end, moving,
+        )  # fmt: skip
+        self._fail_t[idx] = np.inf
+        for robot, time in tpl.failures:
+            self._fail_t[idx, robot] = time
+        self._offsets[idx] = tpl.offsets
+        self.params[idx] = scenario_params(tpl)
+        self.params[idx, P_S_END] = s_end
+        self.params[idx, P_MOVING] = moving
+        self._time_limit[idx] = 2.0 * s_end + tpl.settle_time if tpl.time_limit is None else tpl.time_limit
+        self._settle[idx] = tpl.settle_time
+        self.scenarios.pending(idx, seeds)
 
     # -- the loop -------------------------------------------------------------------------
     def reset(self, seed: int | None = None, env_ids: Sequence[int] | None = None, poses=None) -> StepRecord:
@@ -699,15 +848,46 @@ class FormationSim:
         ids = self._check_ids(env_ids)
         seeds = self._check_seeds(seed, ids)
         poses = self._check_poses(poses, len(ids))
-        drawn = self._draw_all(ids, seeds)
-        for q, (b, rng, sc) in enumerate(drawn):
-            self.rngs[b] = rng
-            if seeds is not None:
-                self._noise_rngs[b] = np.random.default_rng([seeds[q], NOISE_STREAM])
-            self._keys[b] = self._noise_rngs[b].integers(0, 2**64, dtype=np.uint64)
-            self._load(b, sc)
-            self._place(b, rng, sc, None if poses is None else poses[q])
+        idx = np.asarray(ids, dtype=np.int64)
+        rng, noise = self._streams(idx, seeds)  # copies: nothing changes before every draw is made
+        draws = self._compiled_fields()
+        if draws is None:  # each env's Scenario, drawn in Python by the source
+            scs = self._draw_all(ids, rng)
+            self._load_many(idx, scs)
+            init_noise = np.array([(sc.init_pos_noise, sc.init_heading_noise) for sc in scs]).reshape(-1, 2)
+        else:  # every env's field drawn at once, in compiled code
+            self._load_fields(idx, rng, draws)
+            init_noise = np.empty((len(idx), 2))
+            init_noise[:] = draws.template.init_pos_noise, draws.template.init_heading_noise
+        pick(_start_kernel, len(idx))(
+            idx, rng, noise, self._tab, self._nseg, self._offsets, init_noise,
+            np.zeros((0, self.n_robots, 3)) if poses is None else poses, self.pose, self._keys,
+        )  # fmt: skip
+        self._rng[idx], self._noise[idx] = rng, noise
+        self.s[idx], self.t[idx], self.steps[idx] = 0.0, 0.0, 0
+        self.epochs[idx] += 1
+        self.last_action[idx] = 0.0
+        self._queue[idx] = 0.0
         return self._evaluate(ids)
+
+    def _compiled_fields(self):
+        """The source's :class:`.FieldDraws` when it draws its fields in compiled code (a
+        :class:`.RandomFieldSampler`: ``compiled_fields()``), else None."""
+        compiled = getattr(self._source, "compiled_fields", None)
+        return compiled() if callable(compiled) else None
+
+    def _streams(self, idx: np.ndarray, seeds: list[int] | None) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the generator and noise-generator states of the envs ``idx``: their own, or
+        those of ``default_rng(seed)`` and ``default_rng([seed, NOISE_STREAM])`` for ``seeds``."""
+        if seeds is None:
+            return self._rng[idx], self._noise[idx]
+        small = np.array([s < 2**63 for s in seeds], dtype=bool)
+        arr = np.array([s if ok else 0 for s, ok in zip(seeds, small, strict=True)], dtype=np.int64)
+        rng, noise = streams.seed_states(arr), streams.seed_states(arr, NOISE_STREAM)
+        for q in np.flatnonzero(~small):  # seeds of 2^63 and more: NumPy seeds them (rare)
+            streams.from_generator(np.random.default_rng(seeds[q]), rng[q])
+            streams.from_generator(np.random.default_rng([seeds[q], NOISE_STREAM]), noise[q])
+        return rng, noise
 
     def state(self, b: int) -> EnvState:
         """Env ``b``'s :class:`EnvState` now (copies: stepping on never changes it)."""
@@ -769,35 +949,21 @@ class FormationSim:
             )
         return poses
 
-    def _draw_all(self, ids: list[int], seeds: list[int] | None) -> list[tuple]:
-        """``(b, rng, scenario)`` for each env to reset; drawn before any state changes."""
+    def _draw_all(self, ids: list[int], rng: np.ndarray) -> list[Scenario]:
+        """The scenario of each env to reset, drawn (by a callable source) from the env's generator
+        state ``rng[q]``, which the draw advances; before any of the simulator's state changes."""
         drawn = []
         for q, b in enumerate(ids):
-            rng = np.random.default_rng(seeds[q]) if seeds is not None else self.rngs[b]
-            sc = self._draw(b, rng) if callable(self._source) else self._scenario_for(b)
+            if callable(self._source):
+                gen = streams.to_generator(rng[q])
+                sc = self._draw(b, gen)
+                streams.from_generator(gen, rng[q])
+            else:
+                sc = self._scenario_for(b)
             if sc.n_robots != self.n_robots:
                 raise ValueError(f"scenario {sc.name!r} has {sc.n_robots} robots; this simulator has {self.n_robots}")
-            drawn.append((b, rng, sc))
+            drawn.append(sc)
         return drawn
-
-    def _place(self, b: int, rng: np.random.Generator, sc: Scenario, poses) -> None:
-        """Env ``b``'s robots at their start (the place-holders plus noise, or ``poses``), clock at 0."""
-        start = np.empty((self.n_robots, 3))
-        _desired_start(self._tab[b], self._nseg[b], self._offsets[b], start)
-        start[:, :2] += rng.normal(0.0, 1.0, (self.n_robots, 2)) * sc.init_pos_noise
-        start[:, 2] += rng.normal(0.0, 1.0, self.n_robots) * sc.init_heading_noise
-        if poses is not None:
-            start = poses.copy()
-        heading = np.ascontiguousarray(start[:, 2])
-        wrap_angles(heading)
-        start[:, 2] = heading
-        self.pose[b] = start
-        self.s[b] = 0.0
-        self.t[b] = 0.0
-        self.steps[b] = 0
-        self.epochs[b] += 1
-        self.last_action[b] = 0.0
-        self._queue[b] = 0.0
 
     def _evaluate(self, ids: list[int]) -> StepRecord:
         """A new record in which the envs ``ids`` are evaluated afresh and the others kept."""
@@ -946,6 +1112,22 @@ class FormationSim:
         return ids
 
     # -- read-only views ------------------------------------------------------------------
+    def generator(self, b: int) -> np.random.Generator:
+        """A NumPy ``Generator`` in env ``b``'s generator state now: what its next reset without a
+        seed draws from (a copy: drawing from it changes nothing here)."""
+        b = self._check_ids([b])[0]
+        return streams.to_generator(self._rng[b])
+
+    @property
+    def time_limits(self) -> np.ndarray:
+        """``(B,)`` each env's episode time limit (its Scenario's ``episode_time_limit``), s."""
+        return _read_only(self._time_limit)
+
+    @property
+    def settle_times(self) -> np.ndarray:
+        """``(B,)`` each env's ``settle_time``, s."""
+        return _read_only(self._settle)
+
     @property
     def dt(self) -> np.ndarray:
         """Control period of each env, s, ``(B,)``."""
