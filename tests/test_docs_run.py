@@ -150,6 +150,10 @@ EXEMPT = {
         "exports a commit and compiles every kernel afresh in two worker processes (a numba cache each) "
         "before its timed blocks: minutes by design"
     ),
+    "python benchmarks/against_commit.py --rev f2f839b --workloads reset single --repeats 9": (
+        "exports a commit from the git history (a test's working folder of copies has none) and compiles "
+        "every kernel afresh in two worker processes before its timed blocks: minutes by design"
+    ),
     "python -m tests.golden --write": (
         "rewrites the committed tests/data/golden.npz, by design (a fixed path, no --out); "
         "tests/test_golden.py runs the same golden.compute() on every run"
