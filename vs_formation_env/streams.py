@@ -29,9 +29,17 @@ state and increment of PCG64 and its buffered 32-bit half.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import prange
-from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
+
+try:  # NumPy's ziggurat tables, as numba ships them for its own Generator support (numba >= 0.56)
+    from numba.np.random._constants import fi_double, ki_double, wi_double, ziggurat_nor_inv_r, ziggurat_nor_r
+except ImportError as exc:  # pragma: no cover - a numba that moved them
+    raise ImportError(
+        "vs_formation_env needs NumPy's ziggurat tables from numba.np.random._constants, which this numba "
+        f"({numba.__version__}) does not have; install a numba that has them (0.68 does)"
+    ) from exc
 
 from ._jit import jit, jit_parallel, pick
 
