@@ -154,6 +154,10 @@ EXEMPT = {
         "exports a commit from the git history (a test's working folder of copies has none) and compiles "
         "every kernel afresh in two worker processes before its timed blocks: minutes by design"
     ),
+    "python benchmarks/training_against_commit.py --rev f2f839b": (
+        "exports a commit from the git history (a test's working folder of copies has none) and times "
+        "eight training runs in fresh processes: minutes by design"
+    ),
     "python -m tests.golden --write": (
         "rewrites the committed tests/data/golden.npz, by design (a fixed path, no --out); "
         "tests/test_golden.py runs the same golden.compute() on every run"
@@ -306,6 +310,17 @@ SEQUENCES = {
         Run("python -m baselines.suite --out docs/suite"),
         Run("python -m baselines.suite --no-defaults --policy mypkg.agents:make_policy --out results/mine"),
         Run("python -m baselines.suite --from docs/suite results/mine --out results/both"),
+    ],
+    "the dynamic level's curriculum, training seed 6, in the suite (docs/training_results.md)": [
+        Run(
+            "python -m train.residual_ppo --scenario random_dynamic_train --residual-base c1_escape "
+            "--observe-dynamics --curriculum medium --curriculum-steps 2000000 --total-timesteps 6000000 "
+            "--seed 6 --out runs/dynamic_cur_s6"
+        ),
+        Run(
+            "python -m baselines.suite --no-defaults --policy c1_escape --model runs/dynamic_cur_s6/model.zip "
+            "--levels dynamic --out results/dynamic_cur"
+        ),
     ],
     "an evaluation's replay page (docs/replay.md)": [
         Run("python -m baselines.evaluate --scenario paper_set2 --policy c1 --policy c1_escape --out results/set2"),
