@@ -13,6 +13,12 @@ if TYPE_CHECKING:
     from .sim import FormationSim
 
 
+def steps_within(time_limit, dt):
+    """The number of control periods ``dt`` that a time limit holds (rounded up; a limit of a whole
+    number of periods within 1e-9 of one is that number). Arrays or scalars."""
+    return np.ceil(np.asarray(time_limit) / dt - 1e-9)
+
+
 class ClockArrays(NamedTuple):
     """An :class:`EpisodeClock`'s arrays, as one bundle for the kernels."""
 
@@ -45,7 +51,7 @@ class EpisodeClock:
         if self.max_steps is not None:
             self.step_limit[ids] = self.max_steps
         else:  # step_limit_for, for every env at once (the simulator holds each one's limit and dt)
-            self.step_limit[ids] = np.ceil(self.sim.time_limits[ids] / self.sim.dt[ids] - 1e-9)
+            self.step_limit[ids] = steps_within(self.sim.time_limits[ids], self.sim.dt[ids])
         self.settle[ids] = self.sim.settle_times[ids]
         self.reached_at[ids] = np.where(rec.at_end[ids], 0.0, np.inf)
 
@@ -53,7 +59,7 @@ class EpisodeClock:
         """The step at which an episode of scenario ``sc`` is truncated at the latest."""
         if self.max_steps is not None:
             return self.max_steps
-        return int(np.ceil(sc.episode_time_limit / sc.dt - 1e-9))
+        return int(steps_within(sc.episode_time_limit, sc.dt))
 
     def update(self, rec: StepRecord) -> tuple[np.ndarray, np.ndarray]:
         """``(terminated, truncated)``, each ``(B,)``, after a step whose record is ``rec``."""

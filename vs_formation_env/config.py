@@ -39,6 +39,7 @@ from .checks import (
     reject_unknown,
     shown,
 )
+from .disturbances import swing_omega
 from .formation import LAW_CODES, centre_frame, place_holder
 from .paths import Path, make_path
 from .potential import in_singular_region
@@ -131,7 +132,7 @@ class Obstacle:
     @property
     def omega(self) -> float:
         """Angular frequency ``2 pi / T`` of the oscillation, rad/s (0 without one)."""
-        return 2.0 * math.pi / self.period if self.period > 0.0 and (self.ax or self.ay) else 0.0
+        return float(swing_omega(self.ax, self.ay, self.period))
 
     @property
     def moving(self) -> bool:
@@ -188,6 +189,12 @@ SCENARIO_RANGES = {
 }
 #: Where C1's potential comes from: the true positions, or what the robot senses.
 C1_SENSING = ("truth", "sensed")
+
+
+def default_time_limit(s_end, settle_time):
+    """The episode time limit without ``time_limit``: twice the path's nominal duration ``s_end``
+    plus ``settle_time``, s (``s_end`` may be an array: the simulator's batched reset)."""
+    return 2.0 * s_end + settle_time
 
 
 @dataclass(frozen=True)
@@ -336,9 +343,7 @@ class Scenario:
     @property
     def episode_time_limit(self) -> float:
         """The time limit in force, s."""
-        if self.time_limit is not None:
-            return self.time_limit
-        return 2.0 * self.path.s_end + self.settle_time
+        return default_time_limit(self.path.s_end, self.settle_time) if self.time_limit is None else self.time_limit
 
     @property
     def bounds(self) -> tuple:

@@ -73,6 +73,16 @@ def gauss_pair(key, a, b, c):
 
 
 @jit
+def swing_omega(ax, ay, period):
+    """The angular frequency ``omega = 2 pi / T`` of an obstacle's swing of amplitude ``(ax, ay)``
+    and period ``period`` (0 without a swing): :attr:`.config.Obstacle.omega` and the compiled
+    random fields."""
+    if period > 0.0 and (ax != 0.0 or ay != 0.0):
+        return 2.0 * math.pi / period
+    return 0.0
+
+
+@jit
 def obstacle_state(x, y, vx, vy, ax, ay, omega, phase, t):
     """``(x(t), y(t), x'(t), y'(t))`` of a moving obstacle (the closed form above)."""
     sp = math.sin(phase)

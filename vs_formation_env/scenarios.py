@@ -248,10 +248,8 @@ def _draw(level: str, seed: int) -> tuple[paths.Path, list[Obstacle]]:
         for m in range(lv.n_moves + 1)
     ]
     path = paths.piecewise((0.0, 0.0), 0.0, moves, fields.FIELD_SPEED)
-    obstacles = [
-        Obstacle(*(float(v) for v in row[: fields.F_BIG_R + 1]))
-        if row[fields.F_PERIOD] == 0.0
-        else Obstacle(
+    obstacles = [  # a static obstacle's row has zeros in the swing's columns, the Obstacle defaults
+        Obstacle(
             *(float(v) for v in row[: fields.F_BIG_R + 1]),
             ax=float(row[fields.F_AX]),
             ay=float(row[fields.F_AY]),
@@ -317,7 +315,13 @@ class RandomFieldSampler:
         check_choice("level", level, tuple(LEVELS))
         self.lo, self.hi = SPLITS[check_choice("split", split, tuple(SPLITS))]
         self.level, self.split, self.overrides = level, split, dict(overrides)
-        self._template = random_field(level, self.lo, split, **overrides)  # validates the overrides up front
+        template = random_field(level, self.lo, split, **overrides)  # validates the overrides up front
+        mine = type(self).__call__ is RandomFieldSampler.__call__ and type(self).scenario is RandomFieldSampler.scenario
+        self._draws = (
+            None
+            if FIELD_PARTS & set(self.overrides) or not mine
+            else FieldDraws(list(LEVELS).index(level), level_row(level), self.lo, self.hi, template)
+        )
 
     def __call__(self, rng: np.random.Generator) -> Scenario:
         return self.scenario(int(rng.integers(self.lo, self.hi)))
@@ -331,10 +335,7 @@ class RandomFieldSampler:
         batch at once and without a ``Scenario`` per env; None when an override replaces a part of
         the field (its path, obstacles or offsets), which only :meth:`scenario` builds, or when a
         subclass draws its own way (its ``__call__`` or ``scenario``)."""
-        mine = type(self).__call__ is RandomFieldSampler.__call__ and type(self).scenario is RandomFieldSampler.scenario
-        if FIELD_PARTS & set(self.overrides) or not mine:
-            return None
-        return FieldDraws(list(LEVELS).index(self.level), level_row(self.level), self.lo, self.hi, self._template)
+        return self._draws
 
     def __repr__(self) -> str:
         return f"RandomFieldSampler({self.level!r}, {self.split!r}, **{self.overrides!r})"

@@ -26,7 +26,7 @@ from numba import prange
 
 from . import streams
 from ._jit import bound_pair, jit, jit_parallel, pick, pick_bound
-from .config import Scenario, all_finite
+from .config import Scenario, all_finite, default_time_limit
 from .disturbances import (
     SENSE_TRUNCATION,
     STREAM_ACT_ADD,
@@ -36,9 +36,10 @@ from .disturbances import (
     obstacle_state,
     sense,
     stream_pair,
+    swing_omega,
 )
 from .dynamics import arc_step, saturate, to_body, wrap_angle
-from .fields import F_AX, F_AY, F_BIG_R, F_PERIOD, F_PHASE, F_X, F_Y, N_FIELD_COLS, draw_field
+from .fields import F_AX, F_AY, F_BIG_R, F_PERIOD, F_PHASE, F_R, F_X, F_Y, N_FIELD_COLS, draw_field
 from .formation import LAW_CODES, centre_frame, formation_error_term, path_rate, place_holder
 from .paths import ROW, path_eval
 from .potential import gamma_term, in_singular_region
@@ -480,15 +481,9 @@ def _field_kernel(ids, rng, level_index, level, lo, hi, tab, nseg, obst, motion,
         moves = False
         for k in range(kept):
             row = rows[k]
-            obst[b, k, O_X], obst[b, k, O_Y], obst[b, k, O_R], obst[b, k, O_BIG_R] = (
-                row[F_X],
-                row[F_Y],
-                row[2],
-                row[F_BIG_R],
-            )
-            omega = 0.0
-            if row[F_PERIOD] > 0.0 and (row[F_AX] != 0.0 or row[F_AY] != 0.0):  # Obstacle.omega
-                omega = 2.0 * math.pi / row[F_PERIOD]
+            ob = obst[b, k]
+            ob[O_X], ob[O_Y], ob[O_R], ob[O_BIG_R] = row[F_X], row[F_Y], row[F_R], row[F_BIG_R]
+            omega = swing_omega(row[F_AX], row[F_AY], row[F_PERIOD])
             m = motion[b, k]
             m[M_X], m[M_Y], m[M_AX], m[M_AY], m[M_OMEGA], m[M_PHASE] = (
                 row[F_X],
@@ -832,7 +827,7 @@ class FormationSim:
         self.params[idx] = scenario_params(tpl)
         self.params[idx, P_S_END] = s_end
         self.params[idx, P_MOVING] = moving
-        self._time_limit[idx] = 2.0 * s_end + tpl.settle_time if tpl.time_limit is None else tpl.time_limit
+        self._time_limit[idx] = default_time_limit(s_end, tpl.settle_time) if tpl.time_limit is None else tpl.time_limit
         self._settle[idx] = tpl.settle_time
         self.scenarios.pending(idx, seeds)
 
@@ -951,7 +946,8 @@ class FormationSim:
 
     def _draw_all(self, ids: list[int], rng: np.ndarray) -> list[Scenario]:
         """The scenario of each env to reset, drawn (by a callable source) from the env's generator
-        state ``rng[q]``, which the draw advances; before any of the simulator's state changes."""
+        state ``rng[q]``, which the draw advances; before any of the simulator's state changes
+        (:meth:`_load_many` checks every one's robots before it writes)."""
         drawn = []
         for q, b in enumerate(ids):
             if callable(self._source):
@@ -960,8 +956,6 @@ class FormationSim:
                 streams.from_generator(gen, rng[q])
             else:
                 sc = self._scenario_for(b)
-            if sc.n_robots != self.n_robots:
-                raise ValueError(f"scenario {sc.name!r} has {sc.n_robots} robots; this simulator has {self.n_robots}")
             drawn.append(sc)
         return drawn
 
